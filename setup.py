@@ -1,0 +1,31 @@
+"""ament_python package ted_array_driver: the driver, the simulator and their tools."""
+
+from glob import glob
+
+from setuptools import setup
+
+PACKAGE = 'ted_array_driver'
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=['ted_array_driver', 'ted_array_sim'],
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
+        ('share/' + PACKAGE, ['package.xml']),
+        ('share/' + PACKAGE + '/config', sorted(glob('config/*.yaml') + glob('config/*.dbc'))),
+        ('share/' + PACKAGE + '/config/calibration', sorted(glob('config/calibration/*.yaml'))),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='TED array driver maintainers',
+    maintainer_email='maintainers@ted-array.dev',
+    description='Sensorless temperature estimation and control of a TED/SMA actuator array.',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'driver = ted_array_driver.node:main',
+            'sim = ted_array_sim.node:main',
+        ],
+    },
+)

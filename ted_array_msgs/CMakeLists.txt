@@ -1,0 +1,22 @@
+cmake_minimum_required(VERSION 3.8)
+project(ted_array_msgs)
+
+find_package(ament_cmake REQUIRED)
+find_package(rosidl_default_generators REQUIRED)
+find_package(builtin_interfaces REQUIRED)
+find_package(std_msgs REQUIRED)
+
+rosidl_generate_interfaces(${PROJECT_NAME}
+  "msg/ArrayState.msg"
+  "msg/BoardReadings.msg"
+  "msg/SegmentTemperatures.msg"
+  "msg/SimTruth.msg"
+  "msg/TendonGoals.msg"
+  "srv/InjectFault.srv"
+  "action/RunExcitation.action"
+  "action/SetTendons.action"
+  DEPENDENCIES builtin_interfaces std_msgs
+)
+
+ament_export_dependencies(rosidl_default_runtime)
+ament_package()

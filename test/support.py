@@ -1,0 +1,107 @@
+"""Helpers shared by the tests: installed executables, processes, ROS contexts."""
+
+from __future__ import annotations
+
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+from ament_index_python.packages import get_package_prefix
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+
+
+def executable_path(name: str, package: str = 'ted_array_driver') -> pathlib.Path:
+    """Resolve an executable the way ``ros2 run`` does: <prefix>/lib/<package>/<name>."""
+    path = pathlib.Path(get_package_prefix(package)) / 'lib' / package / name
+    if not os.access(path, os.X_OK):
+        raise FileNotFoundError(f'no executable {name!r} in {path.parent}')
+    return path
+
+
+def child_env(**extra: str) -> dict[str, str]:
+    """The environment for a child process: this one, localhost-only DDS, unbuffered output."""
+    env = dict(os.environ)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env['PYTHONUNBUFFERED'] = '1'
+    env.update(extra)
+    return env
+
+
+@dataclass
+class Finished:
+    returncode: int
+    stdout: str
+    stderr: str
+
+
+class Proc:
+    """A child process with its output captured to files (no pipe can fill up and block)."""
+
+    def __init__(self, args: Sequence[str | os.PathLike[str]], **env: str) -> None:
+        self._out = tempfile.TemporaryFile(mode='w+')
+        self._err = tempfile.TemporaryFile(mode='w+')
+        self.args = [str(a) for a in args]
+        self.popen = subprocess.Popen(
+            self.args, stdout=self._out, stderr=self._err, env=child_env(**env),
+            start_new_session=True)
+
+    @classmethod
+    def executable(cls, name: str, *args: str, **env: str) -> Proc:
+        return cls([executable_path(name), *args], **env)
+
+    @classmethod
+    def python(cls, *args: str, **env: str) -> Proc:
+        return cls([sys.executable, *args], **env)
+
+    def output(self) -> tuple[str, str]:
+        self._out.seek(0)
+        self._err.seek(0)
+        return self._out.read(), self._err.read()
+
+    def alive(self) -> bool:
+        return self.popen.poll() is None
+
+    def send(self, sig: int) -> None:
+        if self.alive():
+            self.popen.send_signal(sig)
+
+    def stop(self, sig: int = signal.SIGINT, timeout_s: float = 15.0) -> Finished:
+        """Send ``sig``, wait for the exit (SIGKILL after ``timeout_s``), return the result."""
+        self.send(sig)
+        try:
+            self.popen.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            self.popen.kill()
+            self.popen.wait()
+        out, err = self.output()
+        return Finished(self.popen.returncode, out, err)
+
+    def wait(self, timeout_s: float) -> Finished:
+        self.popen.wait(timeout_s)
+        out, err = self.output()
+        return Finished(self.popen.returncode, out, err)
+
+    def __enter__(self) -> Proc:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self.alive():
+            self.popen.kill()
+            self.popen.wait()
+
+
+def wait_for(predicate: Callable[[], bool], timeout_s: float, poll_s: float = 0.05) -> bool:
+    """Poll ``predicate`` until it is true or ``timeout_s`` passes; return its last value."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(poll_s)
+    return predicate()
