@@ -18,7 +18,8 @@ def _executable(name: str) -> pathlib.Path:
 
 def main() -> int:
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    procs = {name: subprocess.Popen([str(_executable(name))], env=env) for name in ('sim', 'driver')}
+    procs = {name: subprocess.Popen([str(_executable(name))], env=env)
+             for name in ('sim', 'driver')}
     time.sleep(3.0)
     alive = {name: p.poll() is None for name, p in procs.items()}
     for p in procs.values():
