@@ -1,0 +1,97 @@
+"""The last gate before a duty reaches a board: limits that hold whatever came before.
+
+Whatever the goal, the feedback mode, the controller or a parameter change asked for, the
+duty that leaves the driver satisfies, per segment:
+
+* no heating (duty > 0) where any temperature we have (dynamic estimate, static estimate,
+  reference) is at or above ``max_temp_c``, or unknown;
+* no cooling (duty < 0) where a temperature is at or below ``min_temp_c`` (condensation);
+* zero where the segment is invalid (no valid estimate, channel fault), its board is stale or
+  faulted, or outputs are disabled;
+* heating at most ``heat_duty_limit``, cooling at most ``cool_duty_limit``, both at most the
+  boards' maximum; never NaN.
+
+Arrays have the array shape (axes, segments_per_axis); per-axis arrays shape (axes,).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from ted_array_driver.control import HARDWARE_MAX_DUTY
+from ted_array_driver.errors import ConfigError
+
+FloatArray = npt.NDArray[np.float64]
+BoolArray = npt.NDArray[np.bool_]
+
+#: Estimates outside this range are physically implausible for this array (degC): they mean
+#: a broken channel or a wrong calibration, and the segment is turned off.
+PLAUSIBLE_RANGE_C = (-30.0, 160.0)
+
+
+@dataclass(frozen=True)
+class SafetyLimits:
+    """Limits enforced on every segment, every cycle.
+
+    max_temp_c: no heating at or above this temperature (default 110 degC).
+    min_temp_c: no cooling at or below this temperature.
+    heat_duty_limit, cool_duty_limit: duty magnitude limits, at most HARDWARE_MAX_DUTY.
+    """
+
+    max_temp_c: float = 110.0
+    min_temp_c: float = 5.0
+    heat_duty_limit: float = 0.85
+    cool_duty_limit: float = 0.85
+
+    def __post_init__(self) -> None:
+        values = (self.max_temp_c, self.min_temp_c, self.heat_duty_limit, self.cool_duty_limit)
+        if not all(math.isfinite(v) for v in values):
+            raise ConfigError('safety limits must be finite')
+        lo, hi = PLAUSIBLE_RANGE_C
+        if not lo < self.min_temp_c < self.max_temp_c < hi:
+            raise ConfigError(f'need {lo} < min_temp_c < max_temp_c < {hi} degC, got '
+                              f'{self.min_temp_c}, {self.max_temp_c}')
+        for name in ('heat_duty_limit', 'cool_duty_limit'):
+            if not 0.0 <= getattr(self, name) <= HARDWARE_MAX_DUTY:
+                raise ConfigError(f'{name} must be in 0..{HARDWARE_MAX_DUTY}')
+
+
+def implausible(temp_c: FloatArray) -> BoolArray:
+    """Return where a finite temperature lies outside PLAUSIBLE_RANGE_C."""
+    lo, hi = PLAUSIBLE_RANGE_C
+    with np.errstate(invalid='ignore'):
+        return np.isfinite(temp_c) & ((temp_c < lo) | (temp_c > hi))
+
+
+def limit_duty(duty: FloatArray, temps_c: tuple[FloatArray, ...], usable: BoolArray,
+               axis_ok: npt.NDArray[np.bool_], enabled: bool, limits: SafetyLimits
+               ) -> tuple[FloatArray, BoolArray]:
+    """Return the duty that may be sent, and where heating was refused for temperature.
+
+    duty: (axes, segs) requested signed duty. temps_c: every temperature available for the
+    segments, e.g. (dynamic, static) estimates, each (axes, segs) degC; the hottest decides
+    about heating and the coldest about cooling, a NaN forbids both. usable: (axes, segs)
+    segments that may be driven at all. axis_ok: (axes,) boards that are fresh and healthy.
+    enabled: host outputs enabled.
+    """
+    out = np.nan_to_num(np.asarray(duty, dtype=np.float64), nan=0.0, posinf=0.0, neginf=0.0)
+    if not enabled:
+        return np.zeros_like(out), np.zeros(out.shape, dtype=bool)
+    np.clip(out, -limits.cool_duty_limit, limits.heat_duty_limit, out=out)
+    stacked = np.stack(temps_c)
+    unknown = ~np.all(np.isfinite(stacked), axis=0)
+    with np.errstate(invalid='ignore'):
+        hottest = np.max(stacked, axis=0)
+        coldest = np.min(stacked, axis=0)
+        too_hot = unknown | (hottest >= limits.max_temp_c)
+        too_cold = unknown | (coldest <= limits.min_temp_c)
+    refused_heat = too_hot & (out > 0.0)
+    out[refused_heat] = 0.0
+    out[too_cold & (out < 0.0)] = 0.0
+    out[~usable] = 0.0
+    out[~np.asarray(axis_ok, dtype=bool)] = 0.0
+    return out, refused_heat

@@ -1,0 +1,76 @@
+"""The safety gate: no input drives a TED past its limits."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+
+from ted_array_driver.control import HARDWARE_MAX_DUTY
+from ted_array_driver.errors import ConfigError
+from ted_array_driver.safety import SafetyLimits, implausible, limit_duty
+
+SHAPE = (3, 4)
+LIMITS = SafetyLimits(max_temp_c=110.0, heat_duty_limit=0.7, cool_duty_limit=0.6)
+ONES = np.ones(SHAPE, bool)
+AXES_OK = np.ones(SHAPE[0], bool)
+
+any_float = st.floats(allow_nan=True, allow_infinity=True, width=64)
+
+
+@settings(max_examples=500, deadline=None)
+@given(duty=hnp.arrays(np.float64, SHAPE, elements=any_float),
+       dyn=hnp.arrays(np.float64, SHAPE, elements=any_float),
+       stat=hnp.arrays(np.float64, SHAPE, elements=any_float),
+       usable=hnp.arrays(np.bool_, SHAPE), axis_ok=hnp.arrays(np.bool_, (SHAPE[0],)),
+       enabled=st.booleans())
+def test_no_input_produces_heating_at_or_above_the_limit_or_beyond_the_duty_limits(
+        duty, dyn, stat, usable, axis_ok, enabled) -> None:
+    out, _ = limit_duty(duty, (dyn, stat), usable, axis_ok, enabled, LIMITS)
+    assert np.isfinite(out).all()
+    assert (out <= LIMITS.heat_duty_limit).all() and (out >= -LIMITS.cool_duty_limit).all()
+    hot = ~np.isfinite(dyn) | ~np.isfinite(stat) | (dyn >= 110.0) | (stat >= 110.0)
+    assert not (out[hot] > 0).any()
+    assert not out[~usable].any() and not out[~axis_ok].any()
+    if not enabled:
+        assert not out.any()
+
+
+def test_heating_is_refused_at_the_limit_but_cooling_is_allowed() -> None:
+    dyn = np.full(SHAPE, 100.0)
+    dyn[0, 0] = 110.0
+    out, refused = limit_duty(np.full(SHAPE, 0.5), (dyn, dyn), ONES, AXES_OK, True, LIMITS)
+    assert out[0, 0] == 0.0 and refused[0, 0] and out[1, 1] == 0.5
+    out, _ = limit_duty(np.full(SHAPE, -0.5), (dyn, dyn), ONES, AXES_OK, True, LIMITS)
+    assert out[0, 0] == -0.5
+
+
+def test_the_hottest_of_the_estimates_decides() -> None:
+    dyn, stat = np.full(SHAPE, 100.0), np.full(SHAPE, 100.0)
+    stat[2, 3] = 111.0
+    out, _ = limit_duty(np.full(SHAPE, 0.3), (dyn, stat), ONES, AXES_OK, True, LIMITS)
+    assert out[2, 3] == 0.0 and out[0, 0] == 0.3
+
+
+def test_a_stale_axis_and_an_unusable_segment_get_zero() -> None:
+    t = np.full(SHAPE, 50.0)
+    usable = ONES.copy()
+    usable[0, 1] = False
+    axis_ok = np.array([True, False, True])
+    out, _ = limit_duty(np.full(SHAPE, 0.3), (t,), usable, axis_ok, True, LIMITS)
+    assert out[0, 1] == 0.0 and not out[1].any() and out[2, 0] == 0.3
+
+
+def test_implausible_temperatures_are_flagged() -> None:
+    assert implausible(np.array([-40.0, 25.0, 170.0, np.nan])).tolist() == [
+        True, False, True, False]
+
+
+@pytest.mark.parametrize('kwargs', [dict(max_temp_c=200.0), dict(min_temp_c=120.0),
+                                    dict(heat_duty_limit=HARDWARE_MAX_DUTY + 0.01),
+                                    dict(max_temp_c=float('nan'))])
+def test_invalid_limits_are_rejected(kwargs) -> None:
+    with pytest.raises(ConfigError):
+        SafetyLimits(**kwargs)
