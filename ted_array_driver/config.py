@@ -15,7 +15,10 @@ from typing import Any, Union
 
 import yaml
 
+from ted_array_driver.control import ControlParams
 from ted_array_driver.errors import ConfigError
+from ted_array_driver.safety import SafetyLimits
+from ted_array_driver.segments import SegmentParams, Strategy
 
 ParamValue = Union[bool, int, float, str, list[float], list[int], list[str]]
 
@@ -127,7 +130,7 @@ def load_parameter_file(path: str | pathlib.Path, node_name: str) -> dict[str, A
 
 
 def check_parameters(
-        specs: Sequence[ParamSpec], values: Mapping[str, Any]) -> dict[str, ParamValue]:
+        specs: Sequence[ParamSpec], values: Mapping[str, Any]) -> dict[str, Any]:
     """Check a complete set of parameter values against their specs.
 
     Raises ConfigError naming the first unknown, missing or invalid parameter.
@@ -140,3 +143,150 @@ def check_parameters(
     if missing:
         raise ConfigError(f'missing parameter(s): {", ".join(missing)}')
     return {name: by_name[name].check(value) for name, value in values.items()}
+
+
+# --------------------------------------------------------------------------------------
+# The driver's parameters: one table, one validated configuration object.
+
+FEEDBACK_MODES = ('dynamic', 'static', 'reference')
+STRATEGIES = ('standby', 'naive')
+
+DRIVER_PARAMS: tuple[ParamSpec, ...] = (
+    # CAN bus
+    ParamSpec('can_interface', 'str', 'python-can interface: socketcan on the robot; virtual '
+              'or udp_multicast against the sim', read_only=True),
+    ParamSpec('can_channel', 'str', 'python-can channel (can0 on the robot)', read_only=True),
+    ParamSpec('can_bitrate', 'int', 'nominal CAN bitrate, bit/s', minimum=10_000,
+              maximum=1_000_000, read_only=True),
+    ParamSpec('can_data_bitrate', 'int', 'CAN FD data-phase bitrate, bit/s',
+              minimum=1_000_000, maximum=8_000_000, read_only=True),
+    ParamSpec('can_fd', 'bool', 'CAN FD profile: 48-byte reports at 200 Hz', read_only=True),
+    # Array and estimation
+    ParamSpec('axes', 'int', 'number of tendon axes (boards) on the bus', minimum=1,
+              maximum=12, read_only=True),
+    ParamSpec('estimation_rate_hz', 'float', 'estimation and control rate, Hz (the boards '
+              'average 200 Hz samples down to it)', minimum=10.0, maximum=200.0,
+              read_only=True),
+    ParamSpec('calibration_file', 'str', "per-segment calibration YAML; empty: the seed's "
+              'values (with a warning)', read_only=True),
+    ParamSpec('heat_exchanger_board', 'int', 'board whose thermocouple reads the heat '
+              'exchanger', minimum=0, maximum=11),
+    ParamSpec('max_hold_s', 'float', "longest gap in a segment's readings bridged by the "
+              'model before its estimate is invalid, s', minimum=0.0, maximum=1.0),
+    ParamSpec('board_timeout_s', 'float', 'a board without data this long is stale: its '
+              'outputs are zeroed, s', minimum=0.02, maximum=2.0),
+    # Control
+    ParamSpec('feedback', 'str', 'temperature feedback: dynamic (eq. 23), static (eq. 5) or '
+              'reference (the reference_temperature topic)', choices=FEEDBACK_MODES),
+    ParamSpec('kp_per_c', 'float', 'proportional gain, duty per degC', minimum=0.0,
+              maximum=10.0),
+    ParamSpec('ki_per_c_s', 'float', "integral gain, duty per degC s; 0 = the seed's "
+              'proportional law', minimum=0.0, maximum=10.0),
+    ParamSpec('heat_duty_limit', 'float', 'largest heating duty', minimum=0.0, maximum=0.9),
+    ParamSpec('cool_duty_limit', 'float', 'largest cooling duty (magnitude)', minimum=0.0,
+              maximum=0.9),
+    ParamSpec('max_temp_c', 'float', 'no heating of a segment at or above this temperature, '
+              'degC', minimum=40.0, maximum=150.0),
+    ParamSpec('min_temp_c', 'float', 'no cooling of a segment at or below this temperature, '
+              'degC', minimum=-20.0, maximum=40.0),
+    # Segmented binary control
+    ParamSpec('strategy', 'str', 'standby (hold idle segments inside the hysteresis loop) or '
+              'naive (fixed order, full setpoints)', choices=STRATEGIES),
+    ParamSpec('mf_c', 'float', 'martensite finish temperature, degC', minimum=0.0,
+              maximum=150.0),
+    ParamSpec('ms_c', 'float', 'martensite start temperature, degC', minimum=0.0,
+              maximum=150.0),
+    ParamSpec('as_c', 'float', 'austenite start temperature, degC', minimum=0.0,
+              maximum=150.0),
+    ParamSpec('af_c', 'float', 'austenite finish temperature, degC', minimum=0.0,
+              maximum=150.0),
+    ParamSpec('phase_margin_c', 'float', 'hot above Af + margin, cold below Mf - margin, degC',
+              minimum=0.0, maximum=20.0),
+    ParamSpec('hot_setpoint_c', 'float', 'setpoint of a segment being heated, degC',
+              minimum=0.0, maximum=150.0),
+    ParamSpec('cold_setpoint_c', 'float', 'setpoint of a segment being cooled, degC',
+              minimum=-20.0, maximum=150.0),
+    ParamSpec('standby_margin_c', 'float', 'idle hot segments held at Ms + margin, idle cold '
+              'ones at As - margin, degC', minimum=0.0, maximum=20.0),
+    # ROS interface
+    ParamSpec('start_enabled', 'bool', 'enable the outputs at start (else wait for the enable '
+              'service)', read_only=True),
+    ParamSpec('action_timeout_s', 'float', 'default timeout of a set_tendons goal, s',
+              minimum=0.1, maximum=600.0),
+    ParamSpec('frame_id', 'str', 'frame_id of published headers', read_only=True),
+)
+
+
+@dataclass(frozen=True)
+class CanConfig:
+    """How the driver reaches the boards."""
+
+    interface: str
+    channel: str
+    bitrate: int
+    data_bitrate: int
+    fd: bool
+
+
+@dataclass(frozen=True)
+class DriverConfig:
+    """The whole validated configuration of the driver, built from its parameters."""
+
+    can: CanConfig
+    axes: int
+    estimation_rate_hz: float
+    calibration_file: str
+    heat_exchanger_board: int
+    max_hold_s: float
+    board_timeout_s: float
+    feedback: str
+    control: ControlParams
+    safety: SafetyLimits
+    segments: SegmentParams
+    start_enabled: bool
+    action_timeout_s: float
+    frame_id: str
+
+    @classmethod
+    def from_parameters(cls, values: Mapping[str, Any]) -> DriverConfig:
+        """Check every parameter and their combination; raise ConfigError with the reason."""
+        v = check_parameters(DRIVER_PARAMS, values)
+        if v['heat_exchanger_board'] >= v['axes']:
+            raise ConfigError(f'heat_exchanger_board {v["heat_exchanger_board"]} is not one of '
+                              f'the {v["axes"]} configured boards')
+        rate = float(v['estimation_rate_hz'])
+        if not float(200.0 / rate).is_integer():
+            raise ConfigError(f'estimation_rate_hz {rate:g} must divide the 200 Hz sample rate '
+                              '(200, 100, 50, 40, 25, 20, 10 Hz)')
+        control = ControlParams(
+            kp_per_c=float(v['kp_per_c']), ki_per_c_s=float(v['ki_per_c_s']),
+            heat_duty_limit=float(v['heat_duty_limit']),
+            cool_duty_limit=float(v['cool_duty_limit']))
+        return cls(
+            can=CanConfig(str(v['can_interface']), str(v['can_channel']),
+                          int(v['can_bitrate']), int(v['can_data_bitrate']),
+                          bool(v['can_fd'])),
+            axes=int(v['axes']),
+            estimation_rate_hz=rate,
+            calibration_file=str(v['calibration_file']),
+            heat_exchanger_board=int(v['heat_exchanger_board']),
+            max_hold_s=float(v['max_hold_s']),
+            board_timeout_s=float(v['board_timeout_s']),
+            feedback=str(v['feedback']),
+            control=control,
+            safety=SafetyLimits(
+                max_temp_c=float(v['max_temp_c']), min_temp_c=float(v['min_temp_c']),
+                heat_duty_limit=control.heat_duty_limit,
+                cool_duty_limit=control.cool_duty_limit),
+            segments=SegmentParams(
+                mf_c=float(v['mf_c']), ms_c=float(v['ms_c']),
+                as_c=float(v['as_c']), af_c=float(v['af_c']),
+                margin_c=float(v['phase_margin_c']),
+                hot_setpoint_c=float(v['hot_setpoint_c']),
+                cold_setpoint_c=float(v['cold_setpoint_c']),
+                standby_margin_c=float(v['standby_margin_c']),
+                strategy=Strategy(v['strategy'])),
+            start_enabled=bool(v['start_enabled']),
+            action_timeout_s=float(v['action_timeout_s']),
+            frame_id=str(v['frame_id']),
+        )

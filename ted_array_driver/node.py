@@ -6,17 +6,8 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
-from ted_array_driver.config import ParamSpec, check_parameters
+from ted_array_driver.config import DRIVER_PARAMS, DriverConfig
 from ted_array_driver.ros_params import declare_from_specs
-
-DRIVER_PARAMS: tuple[ParamSpec, ...] = (
-    ParamSpec('can_interface', 'str', 'python-can interface (socketcan, virtual, udp_multicast)',
-              read_only=True),
-    ParamSpec('can_channel', 'str', 'python-can channel (can0 on the robot)', read_only=True),
-    ParamSpec('can_bitrate', 'int', 'nominal CAN bitrate, bit/s', minimum=10_000,
-              maximum=1_000_000, read_only=True),
-    ParamSpec('can_fd', 'bool', 'use the CAN FD profile', read_only=True),
-)
 
 
 class DriverNode(Node):
@@ -24,10 +15,10 @@ class DriverNode(Node):
 
     def __init__(self) -> None:
         super().__init__('ted_array_driver')
-        self.params = check_parameters(DRIVER_PARAMS, declare_from_specs(
-            self, DRIVER_PARAMS, 'driver.yaml'))
+        self.config = DriverConfig.from_parameters(
+            declare_from_specs(self, DRIVER_PARAMS, 'driver.yaml'))
         self.get_logger().info(
-            f'driver up: CAN {self.params["can_interface"]}:{self.params["can_channel"]}')
+            f'driver up: CAN {self.config.can.interface}:{self.config.can.channel}')
 
 
 def main(args: list[str] | None = None) -> None:
