@@ -1,0 +1,289 @@
+"""Physical parameters of the simulated TED array, and their seeded per-segment spread.
+
+:class:`PlantParams` holds the nominal values of one segment (TED, SMA wire, contacts) and
+of the shared heat exchanger; :func:`draw_segment_params` turns them into per-segment arrays
+of shape (axes, segments_per_axis) with a reproducible manufacturing spread.
+
+Where the nominal values come from (seed, sec. 2-4, and the data sheets it cites):
+
+- TED slab: rho 7180 kg/m3, c 179 J/kg K, k 1.67 W/m K, L 1.2 mm, 5 mm x 30 mm footprint
+  (seed, sec. 3.2): capacity 0.231 J/K, through-conductance K = kA/L = 0.209 W/K, the
+  seed's Fourier time (0.5 L)^2 rho c / k = 0.28 s.
+- Interface to the brass plate R_HE: the slowest mode of a slab with an adiabatic top and a
+  convective bottom solves lambda tan(lambda) = Bi with tau = L^2 rho c / (k lambda^2). For
+  the seed's observed ~3 s: lambda = 0.608, Bi = 1 / (K R_HE) = 0.423, R_HE = 11.3 K/W.
+- Seebeck coefficient and resistance: chosen so that the seed's static model (eq. 5, 6),
+  fitted to the simulator's steady states (heating and cooling, spread 0), returns about
+  its calibration b_ss = 98.4 degC/V and d_ss = 7.37 degC/A^2: 96.7 and 7.57 with R^2
+  0.997 for the duties of test_plant.py (98.5 and 7.42 for another set of 16 duties,
+  the fit depends a little on the mix). Eq. 5 would say b_ss = 1/alpha and
+  d_ss = R_HE R_TED, but the Peltier work alpha I dT reaches the plate too and the foam
+  leaks a little, and the fit lumps both in: alpha = 10.4 mV/K (1/alpha = 96.2 degC/V),
+  R_TED = 0.64 ohm (R_HE R_TED = 7.23 degC/A^2). With 3 V and 0.1 ohm of bridge the
+  pulse is about 4 A; duty 0.1..0.42 holds the wire at ~40..100 degC.
+- Wire contact 0.08 W/K: the wire lags the TED surface by C_wire / G = 0.1 s.
+- SMA: 0.25 mm NiTi over 30 mm (9.5 mg, 8 mJ/K), latent heat 24 J/g, transformation
+  temperatures of a 70 degC Flexinol-like alloy, 4 % recoverable strain.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+import numpy.typing as npt
+
+from ted_array_driver.errors import ConfigError
+from ted_array_driver.geometry import DEFAULT_SHAPE, ArrayShape
+
+FloatArray = npt.NDArray[np.float64]
+
+#: The spread at which PlantParams.transformation_spread_c applies; it scales linearly.
+REFERENCE_SPREAD = 0.1
+
+
+@dataclass(frozen=True)
+class PlantParams:
+    """Nominal physical parameters of one segment and of the heat exchanger.
+
+    TED (thermoelectric device, one per segment), resolved through its thickness:
+
+    ted_density_kg_per_m3, ted_specific_heat_j_per_kg_k, ted_conductivity_w_per_m_k:
+        bulk material data of the slab (seed, sec. 3.2).
+    ted_thickness_m, ted_width_m, ted_length_m: slab geometry; the wire lies along the length.
+    ted_nodes: finite-volume nodes through the thickness (>= 5), the end nodes on the two
+        junction faces.
+    seebeck_v_per_k: lumped Seebeck coefficient alpha of the module, V/K.
+    ted_resistance_ohm: lumped electrical resistance of the module, ohm.
+    interface_resistance_k_per_w: R_HE, TED bottom to brass plate (ceramic, paste), K/W.
+
+    Drive (H-bridge, seed Fig. 2):
+
+    supply_v: bridge supply; a pulse applies +-supply_v to TED plus bridge resistance.
+    bridge_resistance_ohm: switches plus current-sense resistor in series with the TED.
+
+    SMA wire segment on top of the TED:
+
+    wire_diameter_m, wire_density_kg_per_m3, wire_specific_heat_j_per_kg_k: NiTi wire.
+    wire_conductivity_martensite_w_per_m_k, wire_conductivity_austenite_w_per_m_k: for the
+        conduction along the wire across the gap to the neighbouring segments.
+    gap_m: free wire between two TEDs of an axis.
+    contact_conductance_w_per_k: wire to TED top face (paste, foam pressure); sets the
+        wire's lag behind the TED surface, C_wire / G = 0.1 s.
+    foam_conductance_w_per_k: wire through the polystyrene foam to ambient.
+    latent_heat_j_per_kg: transformation enthalpy, absorbed on M->A, released on A->M.
+    mf_c, ms_c, as_c, af_c: martensite finish/start and austenite start/finish, degC.
+    recoverable_strain: tendon strain of a fully austenitic segment.
+
+    Heat exchanger (one brass plate, water cooled):
+
+    plate_capacity_j_per_k: brass plate and manifold.
+    plate_to_water_k_per_w: convection to the coolant.
+    water_temp_c, ambient_temp_c: initial coolant and room temperatures (both can be changed
+        at run time on the Plant).
+
+    Spread:
+
+    transformation_spread_c: bound of the per-segment shift of each transformation
+        temperature at a spread of REFERENCE_SPREAD (scaled linearly with the spread).
+    """
+
+    ted_density_kg_per_m3: float = 7180.0
+    ted_specific_heat_j_per_kg_k: float = 179.0
+    ted_conductivity_w_per_m_k: float = 1.67
+    ted_thickness_m: float = 1.2e-3
+    ted_width_m: float = 5.0e-3
+    ted_length_m: float = 30.0e-3
+    ted_nodes: int = 7
+    seebeck_v_per_k: float = 0.0104
+    ted_resistance_ohm: float = 0.64
+    interface_resistance_k_per_w: float = 11.3
+
+    supply_v: float = 3.0
+    bridge_resistance_ohm: float = 0.1
+
+    wire_diameter_m: float = 0.25e-3
+    wire_density_kg_per_m3: float = 6450.0
+    wire_specific_heat_j_per_kg_k: float = 837.0
+    wire_conductivity_martensite_w_per_m_k: float = 8.6
+    wire_conductivity_austenite_w_per_m_k: float = 18.0
+    gap_m: float = 3.0e-3
+    contact_conductance_w_per_k: float = 0.08
+    foam_conductance_w_per_k: float = 0.002
+    latent_heat_j_per_kg: float = 24.0e3
+    mf_c: float = 42.0
+    ms_c: float = 52.0
+    as_c: float = 68.0
+    af_c: float = 78.0
+    recoverable_strain: float = 0.04
+
+    plate_capacity_j_per_k: float = 800.0
+    plate_to_water_k_per_w: float = 0.03
+    water_temp_c: float = 21.0
+    ambient_temp_c: float = 25.0
+
+    transformation_spread_c: float = 2.0
+
+    def __post_init__(self) -> None:
+        for field in fields(self):
+            value = getattr(self, field.name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ConfigError(f'PlantParams.{field.name} must be a number, got {value!r}')
+            if not math.isfinite(value):
+                raise ConfigError(f'PlantParams.{field.name} must be finite, got {value!r}')
+        nonnegative = ('contact_conductance_w_per_k', 'foam_conductance_w_per_k',
+                       'latent_heat_j_per_kg', 'recoverable_strain', 'bridge_resistance_ohm',
+                       'wire_conductivity_martensite_w_per_m_k',
+                       'wire_conductivity_austenite_w_per_m_k', 'transformation_spread_c',
+                       'supply_v')
+        signed = ('mf_c', 'ms_c', 'as_c', 'af_c', 'water_temp_c', 'ambient_temp_c')
+        for field in fields(self):
+            value = getattr(self, field.name)
+            if field.name in signed:
+                continue
+            if field.name in nonnegative:
+                if value < 0.0:
+                    raise ConfigError(f'PlantParams.{field.name} must be >= 0, got {value}')
+            elif value <= 0.0:
+                raise ConfigError(f'PlantParams.{field.name} must be > 0, got {value}')
+        if not isinstance(self.ted_nodes, int) or self.ted_nodes < 5:
+            raise ConfigError(f'PlantParams.ted_nodes must be an integer >= 5, '
+                              f'got {self.ted_nodes!r}')
+        _check_transformation(self.mf_c, self.ms_c, self.as_c, self.af_c)
+
+    @property
+    def ted_area_m2(self) -> float:
+        """Footprint of one TED, m^2."""
+        return self.ted_width_m * self.ted_length_m
+
+    @property
+    def ted_capacity_j_per_k(self) -> float:
+        """Heat capacity of the TED slab, J/K (0.231 J/K nominal)."""
+        return (self.ted_density_kg_per_m3 * self.ted_specific_heat_j_per_kg_k
+                * self.ted_area_m2 * self.ted_thickness_m)
+
+    @property
+    def ted_conductance_w_per_k(self) -> float:
+        """Through-thickness thermal conductance K = k A / L of the slab, W/K (0.209)."""
+        return self.ted_conductivity_w_per_m_k * self.ted_area_m2 / self.ted_thickness_m
+
+    @property
+    def fourier_time_s(self) -> float:
+        """The seed's settling time of the gradient, (0.5 L)^2 rho c / k, s (eq. 9)."""
+        return ((0.5 * self.ted_thickness_m) ** 2 * self.ted_density_kg_per_m3
+                * self.ted_specific_heat_j_per_kg_k / self.ted_conductivity_w_per_m_k)
+
+    @property
+    def wire_cross_section_m2(self) -> float:
+        """Cross section of the SMA wire, m^2."""
+        return math.pi * (0.5 * self.wire_diameter_m) ** 2
+
+    @property
+    def wire_mass_kg(self) -> float:
+        """Mass of the wire over one TED length, kg (9.5 mg nominal)."""
+        return self.wire_density_kg_per_m3 * self.wire_cross_section_m2 * self.ted_length_m
+
+    @property
+    def wire_capacity_j_per_k(self) -> float:
+        """Sensible heat capacity of one wire segment, J/K (8 mJ/K nominal)."""
+        return self.wire_mass_kg * self.wire_specific_heat_j_per_kg_k
+
+    @property
+    def latent_temp_k(self) -> float:
+        """Latent heat over sensible capacity of the wire, L / c_p, K (28.7 K nominal).
+
+        The temperature by which a full transformation would change an insulated wire.
+        """
+        return self.latent_heat_j_per_kg / self.wire_specific_heat_j_per_kg_k
+
+    @property
+    def segment_stroke_m(self) -> float:
+        """Tendon displacement of one fully austenitic segment, m (1.2 mm nominal)."""
+        return self.recoverable_strain * self.ted_length_m
+
+
+def default_plant_params() -> PlantParams:
+    """Return the nominal parameters (see the module docstring for their sources)."""
+    return PlantParams()
+
+
+@dataclass(frozen=True)
+class SegmentParams:
+    """Per-segment parameters after the manufacturing spread, arrays (axes, segs).
+
+    seebeck_v_per_k: alpha, V/K. ted_resistance_ohm: R_TED, ohm.
+    interface_resistance_k_per_w: R_HE, K/W. contact_conductance_w_per_k: wire to TED, W/K.
+    wire_mass_kg: wire over the TED, kg. ted_capacity_j_per_k: slab capacity, J/K.
+    ted_conductance_w_per_k: slab through-conductance kA/L, W/K.
+    mf_c, ms_c, as_c, af_c: transformation temperatures, degC.
+    """
+
+    seebeck_v_per_k: FloatArray
+    ted_resistance_ohm: FloatArray
+    interface_resistance_k_per_w: FloatArray
+    contact_conductance_w_per_k: FloatArray
+    wire_mass_kg: FloatArray
+    ted_capacity_j_per_k: FloatArray
+    ted_conductance_w_per_k: FloatArray
+    mf_c: FloatArray
+    ms_c: FloatArray
+    as_c: FloatArray
+    af_c: FloatArray
+
+
+#: The parameters that get a relative spread, in the order they are drawn (keep it: the
+#: order makes a seed reproduce the same array across versions).
+_RELATIVE = ('seebeck_v_per_k', 'ted_resistance_ohm', 'interface_resistance_k_per_w',
+             'contact_conductance_w_per_k', 'wire_mass_kg', 'ted_capacity_j_per_k',
+             'ted_conductance_w_per_k')
+_TRANSFORMATION = ('mf_c', 'ms_c', 'as_c', 'af_c')
+
+
+def draw_segment_params(params: PlantParams, shape: ArrayShape = DEFAULT_SHAPE,
+                        seed: int = 0, spread: float = 0.1) -> SegmentParams:
+    """Draw the per-segment parameters, reproducibly for a given seed.
+
+    Every relative parameter is multiplied by an independent factor 1 + e, e normal with
+    sigma = spread / 2 clipped to +-spread; each transformation temperature is shifted by
+    a normal offset with sigma = b / 2 clipped to +-b, b = transformation_spread_c * spread
+    / REFERENCE_SPREAD. spread = 0 gives the nominal values everywhere. The returned arrays
+    are read-only.
+    """
+    if not math.isfinite(spread) or not 0.0 <= spread < 0.5:
+        raise ConfigError(f'spread must be in [0, 0.5), got {spread}')
+    rng = np.random.default_rng(seed)
+    nominal = {
+        'seebeck_v_per_k': params.seebeck_v_per_k,
+        'ted_resistance_ohm': params.ted_resistance_ohm,
+        'interface_resistance_k_per_w': params.interface_resistance_k_per_w,
+        'contact_conductance_w_per_k': params.contact_conductance_w_per_k,
+        'wire_mass_kg': params.wire_mass_kg,
+        'ted_capacity_j_per_k': params.ted_capacity_j_per_k,
+        'ted_conductance_w_per_k': params.ted_conductance_w_per_k,
+        'mf_c': params.mf_c, 'ms_c': params.ms_c, 'as_c': params.as_c, 'af_c': params.af_c,
+    }
+    arrays: dict[str, FloatArray] = {}
+    for name in _RELATIVE:
+        factor = 1.0 + np.clip(rng.normal(0.0, 0.5 * spread, shape.shape), -spread, spread)
+        arrays[name] = nominal[name] * factor
+    bound_c = params.transformation_spread_c * spread / REFERENCE_SPREAD
+    for name in _TRANSFORMATION:
+        shift_c = np.clip(rng.normal(0.0, 0.5 * bound_c, shape.shape), -bound_c, bound_c)
+        arrays[name] = nominal[name] + shift_c
+    _check_transformation(arrays['mf_c'], arrays['ms_c'], arrays['as_c'], arrays['af_c'])
+    for array in arrays.values():
+        array.setflags(write=False)
+    return SegmentParams(**arrays)
+
+
+def _check_transformation(mf_c: npt.ArrayLike, ms_c: npt.ArrayLike, as_c: npt.ArrayLike,
+                          af_c: npt.ArrayLike) -> None:
+    # The hysteresis update needs both branches to rise and the heating branch to lie at
+    # or right of the cooling branch at every fraction (mf <= as, ms <= af).
+    mf, ms, as_, af = (np.asarray(t, dtype=np.float64) for t in (mf_c, ms_c, as_c, af_c))
+    if not (np.all(mf < ms) and np.all(as_ < af) and np.all(mf <= as_) and np.all(ms <= af)):
+        raise ConfigError(
+            'transformation temperatures need mf < ms, as < af, mf <= as and ms <= af '
+            f'(after the spread); got mf {mf.min():g}..{mf.max():g}, ms {ms.min():g}..'
+            f'{ms.max():g}, as {as_.min():g}..{as_.max():g}, af {af.min():g}..{af.max():g}')
