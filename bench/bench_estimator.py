@@ -1,0 +1,108 @@
+"""Estimator hot path and identification cost for the full 12 x 8 array.
+
+Figures (medians of repeated measurements):
+    estimator_step_us: one DynamicEstimator.step, every sample valid (valid mask checked).
+    estimator_step_faults_us: the same with faults: 2 dead segments, 1 held at a time.
+    estimator_pure_step_us: the reference estimator_step function, for comparison.
+    decimator_push_us: one Decimator.push of a 200 Hz report.
+    identify_420s_s: identify() on a synthetic 420 s recording at 50 Hz.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from ted_array_driver.estimation import (
+    Decimator,
+    DynamicEstimator,
+    EstimatorParams,
+    Measurement,
+    discretise,
+    estimator_step,
+    initial_state,
+    simulate,
+)
+from ted_array_driver.geometry import DEFAULT_SHAPE
+from ted_array_driver.identification import Recording, identify
+
+SHAPE = DEFAULT_SHAPE.shape
+
+
+def _per_call_us(call: Callable[[], object], calls: int, repeats: int) -> float:
+    samples = []
+    for _ in range(repeats):
+        started = time.perf_counter()
+        for _ in range(calls):
+            call()
+        samples.append((time.perf_counter() - started) / calls * 1e6)
+    return statistics.median(samples)
+
+
+def _params(rate_hz: float = 50.0) -> EstimatorParams:
+    rng = np.random.default_rng(0)
+    return discretise(rng.uniform(90, 106, SHAPE), rng.uniform(6, 9, SHAPE),
+                      rng.uniform(2, 4, SHAPE), rng.uniform(0.3, 0.7, SHAPE), rate_hz)
+
+
+def _synthetic_recording(duration_s: float = 420.0) -> Recording:
+    rng = np.random.default_rng(1)
+    params = _params()
+    n = int(duration_s * 50.0)
+    change = rng.uniform(0, 1, (n // 1000 + 1, *SHAPE))
+    joule = np.repeat(6.0 * change, 1000, axis=0)[:n]
+    seebeck = np.repeat(0.8 * np.roll(change, 1, axis=0), 1000, axis=0)[:n]
+    hx = np.full(n, 25.0)
+    truth = simulate(params, hx, joule, seebeck).temp_c
+    return Recording(np.arange(n) / 50.0, truth + rng.normal(0, 0.05, truth.shape), hx, joule,
+                     seebeck + rng.normal(0, 1e-4, seebeck.shape))
+
+
+def run() -> dict[str, float]:
+    rng = np.random.default_rng(2)
+    params = _params()
+    joule, seebeck = rng.uniform(0, 6, SHAPE), rng.uniform(0, 0.8, SHAPE)
+    valid = np.ones(SHAPE, dtype=bool)
+    estimator = DynamicEstimator(params)
+    estimator.step(25.0, joule, seebeck, valid)
+    figures = {'estimator_step_us': _per_call_us(
+        lambda: estimator.step(25.0, joule, seebeck, valid), 2000, 25)}
+
+    faulty = valid.copy()
+    faulty[3, 5] = faulty[7, 0] = False   # dead: INVALID every step
+    masks = []
+    for k in range(10):
+        mask = faulty.copy()
+        mask[k % 12, 3] = k % 2 == 0   # one segment dropping every other sample: HELD
+        masks.append(mask)
+    counter = iter(range(10**9))
+    figures['estimator_step_faults_us'] = _per_call_us(
+        lambda: estimator.step(25.0, joule, seebeck, masks[next(counter) % 10]), 2000, 25)
+
+    state = initial_state()
+    measurement = Measurement(25.0, joule, seebeck, faulty)
+    state = estimator_step(state, measurement, params)
+    figures['estimator_pure_step_us'] = _per_call_us(
+        lambda: estimator_step(state, measurement, params), 500, 15)
+
+    decimator = Decimator(4)
+    current, duty = rng.uniform(0, 3, SHAPE), rng.uniform(-1, 1, SHAPE)
+    figures['decimator_push_us'] = _per_call_us(
+        lambda: decimator.push(seebeck, current, duty, valid), 2000, 15)
+
+    recording = _synthetic_recording()
+    durations = []
+    for _ in range(3):
+        started = time.perf_counter()
+        identify(recording)
+        durations.append(time.perf_counter() - started)
+    figures['identify_420s_s'] = statistics.median(durations)
+    return figures
+
+
+if __name__ == '__main__':
+    for key, value in run().items():
+        print(f'{key:28s} {value:.4g}')

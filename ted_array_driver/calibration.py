@@ -1,0 +1,413 @@
+"""Calibration files: the estimator parameters the driver loads and the calibrate tool writes.
+
+Pure (numpy, PyYAML); no ROS, no logging. Schema ``ted_array_calibration/1``::
+
+    # comments are allowed; keys are exactly these
+    format: ted_array_calibration/1
+    axes: 12
+    segments_per_axis: 8
+    rate_hz: 50.0              # the estimation rate b0, b1 belong to (the rate fitted at)
+    provenance:
+      source: <bag path, or 'seed defaults'>
+      created: <ISO 8601 time with UTC offset, e.g. 2026-12-14T10:00:00+00:00>
+      software_version: <ted_array_driver.__version__ that wrote the file>
+    parameters:                # nested lists: one row per axis, one column per segment
+      b_ss_c_per_v:  [[...], ...]   # eq. 5 Seebeck gain, degC/V, finite, > 0
+      d_ss_c_per_a2: [[...], ...]   # eq. 5 Joule gain, degC/A^2, finite, >= 0
+      b0_c_per_v:    [[...], ...]   # eq. 23, degC/V, finite
+      b1_c_per_v:    [[...], ...]   # eq. 23, degC/V, finite; 0 < (b0 + b1) / b_ss < 1
+    quality:                   # optional; all seven keys, same nested lists
+      static_r2:       [[...]]  # eq. 5 fit on the steady samples (.nan: not fitted)
+      static_rms_c:    [[...]]  # degC
+      static_samples:  [[...]]  # steady samples used (integers)
+      dynamic_r2:      [[...]]  # R^2 of the one-step increments of eq. 23
+      dynamic_rms_c:   [[...]]  # degC, eq. 23 run open-loop on V_S against the reference
+      dynamic_samples: [[...]]  # consecutive sample pairs used (integers)
+      method:          [[...]]  # equation_error | output_error | fallback
+
+:meth:`Calibration.load` raises :class:`CalibrationError` for a missing, unreadable or
+corrupt file, a wrong format or shape, NaN or infinite parameters and unstable dynamics;
+:meth:`Calibration.save` writes atomically (a temporary file in the same directory, then
+``os.replace``), so a reader never sees a half-written file.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import datetime
+import math
+import os
+import pathlib
+import tempfile
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import yaml
+
+from ted_array_driver import __version__
+from ted_array_driver.errors import CalibrationError
+from ted_array_driver.estimation import SEED_ESTIMATION_RATE_HZ, EstimatorParams, seed_params
+from ted_array_driver.geometry import DEFAULT_SHAPE, ArrayShape
+from ted_array_driver.identification import FitMethod, Identification
+
+FORMAT = 'ted_array_calibration/1'
+SEED_SOURCE = 'seed defaults'
+
+FloatArray = npt.NDArray[np.float64]
+CountArray = npt.NDArray[np.int64]
+CodeArray = npt.NDArray[np.uint8]
+
+_PARAMETER_KEYS = ('b_ss_c_per_v', 'd_ss_c_per_a2', 'b0_c_per_v', 'b1_c_per_v')
+_FLOAT_QUALITY = ('static_r2', 'static_rms_c', 'dynamic_r2', 'dynamic_rms_c')
+_COUNT_QUALITY = ('static_samples', 'dynamic_samples')
+_QUALITY_KEYS = ('static_r2', 'static_rms_c', 'static_samples', 'dynamic_r2', 'dynamic_rms_c',
+                 'dynamic_samples', 'method')
+_TOP_KEYS = ('format', 'axes', 'segments_per_axis', 'rate_hz', 'provenance', 'parameters',
+             'quality')
+_METHOD_NAMES = {method: method.name.lower() for method in FitMethod}
+
+
+def now_iso() -> str:
+    """Return the current UTC time as ISO 8601 with offset, to the second."""
+    return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec='seconds')
+
+
+def _parse_time(text: str) -> datetime.datetime:
+    # Python 3.10's fromisoformat does not take a 'Z' suffix.
+    return datetime.datetime.fromisoformat(text[:-1] + '+00:00' if text.endswith('Z') else text)
+
+
+@dataclass(frozen=True)
+class Provenance:
+    """Where a calibration came from.
+
+    Attributes:
+        source: the recording (bag path) it was fitted on, or 'seed defaults'.
+        created: creation time, ISO 8601.
+        software_version: version of ted_array_driver that made it.
+
+    """
+
+    source: str
+    created: str
+    software_version: str = __version__
+
+    def __post_init__(self) -> None:
+        for name in ('source', 'created', 'software_version'):
+            if not isinstance(getattr(self, name), str):
+                raise CalibrationError(f'provenance {name} must be a string')
+        try:
+            _parse_time(self.created)
+        except ValueError as exc:
+            raise CalibrationError(
+                f'provenance created {self.created!r} is not an ISO 8601 time') from exc
+
+
+@dataclass(frozen=True, eq=False)
+class CalibrationQuality:
+    """Per-segment fit quality; arrays shape (axes, segments), NaN / 0 where not fitted.
+
+    Attributes:
+        static_r2: R^2 of the eq. 5 fit on the steady samples.
+        static_rms_c: RMS residual of the eq. 5 fit, degC.
+        static_samples: steady samples used, int64.
+        dynamic_r2: R^2 of the one-step increments of eq. 23.
+        dynamic_rms_c: RMS error of eq. 23 run open-loop on V_S, degC.
+        dynamic_samples: consecutive sample pairs used, int64.
+        method: :class:`~ted_array_driver.identification.FitMethod` codes, uint8.
+
+    """
+
+    static_r2: FloatArray
+    static_rms_c: FloatArray
+    static_samples: CountArray
+    dynamic_r2: FloatArray
+    dynamic_rms_c: FloatArray
+    dynamic_samples: CountArray
+    method: CodeArray
+
+    def __post_init__(self) -> None:
+        shapes = {np.shape(getattr(self, name)) for name in _QUALITY_KEYS}
+        if len(shapes) != 1 or len(next(iter(shapes))) != 2:
+            raise CalibrationError(f'quality arrays must share one 2-D shape, got {shapes}')
+        for name in _FLOAT_QUALITY:
+            object.__setattr__(self, name, np.array(getattr(self, name), dtype=np.float64))
+        for name in _COUNT_QUALITY:
+            counts = np.array(getattr(self, name), dtype=np.int64)
+            if np.any(counts < 0):
+                raise CalibrationError(f'quality {name} must be >= 0')
+            object.__setattr__(self, name, counts)
+        method = np.array(self.method, dtype=np.uint8)
+        if not np.all(np.isin(method, [int(m) for m in FitMethod])):
+            raise CalibrationError('quality method holds an unknown code')
+        object.__setattr__(self, 'method', method)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """Per-segment shape (axes, segments)."""
+        return (int(self.method.shape[0]), int(self.method.shape[1]))
+
+
+@dataclass(frozen=True, eq=False)
+class Calibration:
+    """Estimator parameters with their quality and provenance: the file the driver loads.
+
+    Attributes:
+        params: eq. 5 / eq. 23 parameters at ``params.rate_hz``.
+        provenance: where they came from.
+        quality: per-segment fit quality, or None (seed defaults).
+
+    """
+
+    params: EstimatorParams
+    provenance: Provenance
+    quality: CalibrationQuality | None = None
+
+    def __post_init__(self) -> None:
+        if self.quality is not None and self.quality.shape != self.params.shape:
+            raise CalibrationError(f'quality shape {self.quality.shape} does not match the '
+                                   f'parameters {self.params.shape}')
+
+    @property
+    def rate_hz(self) -> float:
+        """Estimation rate the dynamic coefficients belong to, Hz."""
+        return self.params.rate_hz
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """Per-segment shape (axes, segments)."""
+        return self.params.shape
+
+    @classmethod
+    def seed_default(cls, shape: ArrayShape = DEFAULT_SHAPE,
+                     rate_hz: float = SEED_ESTIMATION_RATE_HZ,
+                     created: str | None = None) -> Calibration:
+        """Return the seed's parameters for every segment (see estimation.seed_params)."""
+        return cls(seed_params(shape, rate_hz),
+                   Provenance(SEED_SOURCE, created or now_iso(), __version__))
+
+    @classmethod
+    def from_identification(cls, identification: Identification, source: str,
+                            fallback: EstimatorParams | None = None,
+                            created: str | None = None) -> Calibration:
+        """Build a calibration from :func:`~ted_array_driver.identification.identify`.
+
+        A segment that either fit failed for takes all four parameters from ``fallback``
+        (converted to the identification's rate; method FALLBACK, quality NaN). Without a
+        fallback any failure raises CalibrationError naming the segments.
+        """
+        static, dynamic = identification.static, identification.dynamic
+        failed = ~(static.ok & dynamic.ok)
+        if np.any(failed) and fallback is None:
+            lines = static.failures() + [f'{line} (dynamic)' for line in dynamic.failures()]
+            raise CalibrationError(
+                f'{int(failed.sum())} of {failed.size} segments could not be fitted:\n  '
+                + '\n  '.join(lines))
+        rate_hz = identification.rate_hz
+        fitted = [static.b_ss_c_per_v, static.d_ss_c_per_a2, dynamic.b0_c_per_v,
+                  dynamic.b1_c_per_v]
+        if fallback is not None:
+            if fallback.shape != failed.shape:
+                raise CalibrationError(
+                    f'fallback shape {fallback.shape} does not match {failed.shape}')
+            other = fallback.at_rate(rate_hz)
+            backup = (other.b_ss_c_per_v, other.d_ss_c_per_a2, other.b0_c_per_v,
+                      other.b1_c_per_v)
+            fitted = [np.where(failed, b, f) for f, b in zip(fitted, backup, strict=True)]
+        params = EstimatorParams(b_ss_c_per_v=fitted[0], d_ss_c_per_a2=fitted[1],
+                                 b0_c_per_v=fitted[2], b1_c_per_v=fitted[3], rate_hz=rate_hz)
+        nan = np.where(failed, np.nan, 1.0)
+        zero = np.where(failed, 0, 1)
+        quality = CalibrationQuality(
+            static_r2=static.r2 * nan, static_rms_c=static.rms_c * nan,
+            static_samples=static.samples * zero, dynamic_r2=dynamic.increment_r2 * nan,
+            dynamic_rms_c=dynamic.simulation_rms_c * nan,
+            dynamic_samples=dynamic.samples * zero,
+            method=np.where(failed, FitMethod.FALLBACK, dynamic.method).astype(np.uint8))
+        return cls(params, Provenance(source, created or now_iso(), __version__), quality)
+
+    def at_rate(self, rate_hz: float) -> Calibration:
+        """Return this calibration with b0, b1 re-expressed at ``rate_hz`` (eq. 20).
+
+        Provenance and quality are kept: they describe the fit, made at the original rate.
+        """
+        params = self.params.at_rate(rate_hz)
+        if params is self.params:
+            return self
+        return Calibration(params, self.provenance, self.quality)
+
+    def to_document(self) -> dict[str, Any]:
+        """Return the YAML document (plain Python types) of this calibration."""
+        p = self.params
+        document: dict[str, Any] = {
+            'format': FORMAT,
+            'axes': self.shape[0],
+            'segments_per_axis': self.shape[1],
+            'rate_hz': float(p.rate_hz),
+            'provenance': {'source': self.provenance.source,
+                           'created': self.provenance.created,
+                           'software_version': self.provenance.software_version},
+            'parameters': {key: getattr(p, key).tolist() for key in _PARAMETER_KEYS},
+        }
+        q = self.quality
+        if q is not None:
+            quality: dict[str, Any] = {key: getattr(q, key).tolist()
+                                       for key in _FLOAT_QUALITY + _COUNT_QUALITY}
+            quality['method'] = [[_METHOD_NAMES[FitMethod(int(c))] for c in row]
+                                 for row in q.method]
+            document['quality'] = {key: quality[key] for key in _QUALITY_KEYS}
+        return document
+
+    def to_yaml(self) -> str:
+        """Return the file text: a header comment and the document, one array row a line."""
+        header = ('# TED array calibration: estimator parameters per segment, rows = axes, '
+                  'columns = segments.\n# Schema: ted_array_driver/calibration.py.\n')
+        return header + yaml.safe_dump(self.to_document(), sort_keys=False,
+                                       default_flow_style=None, width=4096)
+
+    @classmethod
+    def from_document(cls, document: Any, shape: ArrayShape = DEFAULT_SHAPE) -> Calibration:
+        """Validate a parsed YAML document; raise CalibrationError saying what is wrong."""
+        if not isinstance(document, Mapping):
+            raise CalibrationError('the document is not a mapping')
+        unknown = sorted(str(k) for k in set(document) - set(_TOP_KEYS))
+        if unknown:
+            raise CalibrationError(f'unknown key(s): {", ".join(unknown)}')
+        missing = [k for k in _TOP_KEYS if k != 'quality' and k not in document]
+        if missing:
+            raise CalibrationError(f'missing key(s): {", ".join(missing)}')
+        if document['format'] != FORMAT:
+            raise CalibrationError(
+                f'format is {document["format"]!r}, this software reads {FORMAT!r}')
+        found = (document['axes'], document['segments_per_axis'])
+        if found != shape.shape:
+            raise CalibrationError(f'shape {found[0]} x {found[1]} does not match the array '
+                                   f'{shape.axes} x {shape.segments_per_axis}')
+        rate_hz = _number('rate_hz', document['rate_hz'])
+        provenance_doc = _mapping('provenance', document['provenance'],
+                                  ('source', 'created', 'software_version'))
+        created = provenance_doc['created']
+        if isinstance(created, datetime.date):   # an unquoted time is a YAML timestamp
+            created = created.isoformat()
+        provenance = Provenance(provenance_doc['source'], created,
+                                provenance_doc['software_version'])
+        parameters = _mapping('parameters', document['parameters'], _PARAMETER_KEYS)
+        arrays = {key: _grid(f'parameters.{key}', parameters[key], shape) for key in
+                  _PARAMETER_KEYS}
+        params = EstimatorParams(**arrays, rate_hz=rate_hz)
+        quality = None
+        if document.get('quality') is not None:
+            q = _mapping('quality', document['quality'], _QUALITY_KEYS)
+            values: dict[str, Any] = {
+                key: _grid(f'quality.{key}', q[key], shape) for key in _FLOAT_QUALITY}
+            for key in _COUNT_QUALITY:
+                counts = _grid(f'quality.{key}', q[key], shape)
+                if not np.all(np.isfinite(counts) & (counts == np.round(counts))):
+                    raise CalibrationError(f'quality.{key} must hold integers')
+                values[key] = counts.astype(np.int64)
+            values['method'] = _method_grid(q['method'], shape)
+            quality = CalibrationQuality(**values)
+        return cls(params, provenance, quality)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str],
+             shape: ArrayShape = DEFAULT_SHAPE) -> Calibration:
+        """Read and validate a calibration file for an array of ``shape``."""
+        path = pathlib.Path(path)
+        try:
+            text = path.read_text(encoding='utf-8')
+        except FileNotFoundError as exc:
+            raise CalibrationError(f'calibration file {path} does not exist') from exc
+        except (OSError, UnicodeDecodeError) as exc:
+            raise CalibrationError(f'cannot read calibration file {path}: {exc}') from exc
+        try:
+            document = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            raise CalibrationError(f'calibration file {path} is not valid YAML: {exc}') from exc
+        try:
+            return cls.from_document(document, shape)
+        except CalibrationError as exc:
+            raise CalibrationError(f'calibration file {path}: {exc}') from exc
+
+    def save(self, path: str | os.PathLike[str]) -> None:
+        """Write this calibration to ``path`` atomically (never a half-written file)."""
+        path = pathlib.Path(path)
+        text = self.to_yaml()   # serialise first: a failure here touches no file
+        directory = path.parent
+        try:
+            handle, temporary = tempfile.mkstemp(
+                prefix=f'.{path.name}.', suffix='.tmp', dir=directory)
+        except OSError as exc:
+            raise CalibrationError(f'cannot write calibration file {path}: {exc}') from exc
+        try:
+            with os.fdopen(handle, 'w', encoding='utf-8') as stream:
+                stream.write(text)
+                stream.flush()
+                os.fsync(stream.fileno())
+            os.chmod(temporary, 0o644)
+            os.replace(temporary, path)
+        except BaseException as exc:
+            with contextlib.suppress(OSError):
+                os.unlink(temporary)
+            if isinstance(exc, OSError):
+                raise CalibrationError(f'cannot write calibration file {path}: {exc}') from exc
+            raise
+        with contextlib.suppress(OSError):   # make the rename itself durable, where supported
+            descriptor = os.open(directory, os.O_RDONLY)
+            try:
+                os.fsync(descriptor)
+            finally:
+                os.close(descriptor)
+
+
+def _number(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise CalibrationError(f'{name} must be a number, got {value!r}')
+    if not math.isfinite(value):
+        raise CalibrationError(f'{name} must be finite, got {value!r}')
+    return float(value)
+
+
+def _mapping(name: str, value: Any, keys: tuple[str, ...]) -> Mapping[str, Any]:
+    if not isinstance(value, Mapping):
+        raise CalibrationError(f'{name} must be a mapping')
+    unknown = sorted(str(k) for k in set(value) - set(keys))
+    missing = [k for k in keys if k not in value]
+    if unknown or missing:
+        raise CalibrationError(
+            f'{name} must have exactly the keys {", ".join(keys)}'
+            + (f'; unknown: {", ".join(unknown)}' if unknown else '')
+            + (f'; missing: {", ".join(missing)}' if missing else ''))
+    return value
+
+
+def _rows(name: str, value: Any, shape: ArrayShape) -> list[list[Any]]:
+    if not (isinstance(value, list) and len(value) == shape.axes
+            and all(isinstance(row, list) and len(row) == shape.segments_per_axis
+                    for row in value)):
+        raise CalibrationError(f'{name} must be {shape.axes} rows (axes) of '
+                               f'{shape.segments_per_axis} values (segments)')
+    return value
+
+
+def _grid(name: str, value: Any, shape: ArrayShape) -> FloatArray:
+    rows = _rows(name, value, shape)
+    for axis, row in enumerate(rows):
+        for segment, item in enumerate(row):
+            if isinstance(item, bool) or not isinstance(item, (int, float)):
+                raise CalibrationError(
+                    f'{name} at axis {axis} segment {segment} is not a number: {item!r}')
+    return np.array(rows, dtype=np.float64)
+
+
+def _method_grid(value: Any, shape: ArrayShape) -> CodeArray:
+    codes = {text: int(method) for method, text in _METHOD_NAMES.items()}
+    rows = _rows('quality.method', value, shape)
+    try:
+        return np.array([[codes[item] for item in row] for row in rows], dtype=np.uint8)
+    except (KeyError, TypeError) as exc:
+        raise CalibrationError(
+            f'quality.method must hold {", ".join(codes)}; found {exc}') from exc
