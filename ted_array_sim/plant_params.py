@@ -7,20 +7,36 @@ of shape (axes, segments_per_axis) with a reproducible manufacturing spread.
 Where the nominal values come from (seed, sec. 2-4, and the data sheets it cites):
 
 - TED slab: rho 7180 kg/m3, c 179 J/kg K, k 1.67 W/m K, L 1.2 mm, 5 mm x 30 mm footprint
-  (seed, sec. 3.2): capacity 0.231 J/K, through-conductance K = kA/L = 0.209 W/K, the
-  seed's Fourier time (0.5 L)^2 rho c / k = 0.28 s.
-- Interface to the brass plate R_HE: the slowest mode of a slab with an adiabatic top and a
-  convective bottom solves lambda tan(lambda) = Bi with tau = L^2 rho c / (k lambda^2). For
-  the seed's observed ~3 s: lambda = 0.608, Bi = 1 / (K R_HE) = 0.423, R_HE = 11.3 K/W.
-- Seebeck coefficient and resistance: chosen so that the seed's static model (eq. 5, 6),
-  fitted to the simulator's steady states (heating and cooling, spread 0), returns about
-  its calibration b_ss = 98.4 degC/V and d_ss = 7.37 degC/A^2: 96.7 and 7.57 with R^2
-  0.997 for the duties of test_plant.py (98.5 and 7.42 for another set of 16 duties,
-  the fit depends a little on the mix). Eq. 5 would say b_ss = 1/alpha and
-  d_ss = R_HE R_TED, but the Peltier work alpha I dT reaches the plate too and the foam
-  leaks a little, and the fit lumps both in: alpha = 10.4 mV/K (1/alpha = 96.2 degC/V),
-  R_TED = 0.64 ohm (R_HE R_TED = 7.23 degC/A^2). With 3 V and 0.1 ohm of bridge the
-  pulse is about 4 A; duty 0.1..0.42 holds the wire at ~40..100 degC.
+  (seed, sec. 3.2). k is the leg material's (Bi2Te3): a module's legs fill only part of its
+  footprint, so it conducts through fill * k, fill 0.35 (real modules 0.3-0.4): K = fill k
+  A / L = 0.073 W/K. Its capacity stays the seed's slab, 0.231 J/K (legs plus ceramics).
+  The seed's Fourier time (0.5 L)^2 rho c / k = 0.28 s (eq. 9) is the legs' own; the
+  module's gradient settles in that over fill, 0.79 s, still well under the ~3 s response.
+  With the full footprint (K = 0.209 W/K) the module's figure of merit Z = alpha^2 / (R K)
+  would be 8e-4 /K (ZT 0.25), too low for a Bi2Te3 module (2-2.5e-3 /K): active cooling
+  would lose to its own Joule heat and never get below the passive temperature.
+- Seebeck coefficient and resistance: alpha = 10.2 mV/K (1/alpha = 98.0 degC/V, the
+  seed's b_ss), R_TED = 0.68 ohm: Z = 2.1e-3 /K, ZT = 0.63 at 300 K.
+- Interface to the brass plate R_HE = 9.0 K/W (ceramic, paste): the seed's d_ss = R_HE
+  R_TED (eq. 6) would be 6.1 degC/A^2, but the Peltier work alpha I dT reaches the plate
+  too (and the foam leaks a little); fitted, eq. 5 lumps it into d_ss. With this R_HE the
+  slowest mode of the slab (adiabatic top, convective bottom, lambda tan(lambda) = Bi =
+  1 / (K R_HE) = 1.52, tau = L^2 rho c / (fill k lambda^2)) is 3.2 s, the seed's observed
+  ~3 s; with the wire on top, 3.4 s.
+- Drive: 2.2 V supply and 0.1 ohm of bridge. Cooling per unit duty at current I is
+  about -(alpha I T - I^2 R / 2) / K + R_HE I^2 R, best at I = alpha T / (R (1 + 2 R_HE
+  K)) = 1.9 A. The pulse is 2.8 A into a cold TED, 2.8..2.1 A cooling steadily at duty
+  -0.05..-0.9, 2.1..1.9 A holding 90..110 degC (the back-EMF alpha dT opposes the drive),
+  at most 3.8 A reversing from 110 degC: well inside the 7.5 A trip. At 3 V (3.3-3.7 A)
+  the Joule heat would eat most of the cooling: duty -0.5 would hold 19 degC, not 10.
+- Fitted to the simulator's steady states (spread 0, the duties of test_plant.py: heating
+  0.1..0.55, wire ~40..100 degC, and cooling -0.1..-0.6, wire ~8..19 degC), eq. 5 returns
+  b_ss ~97.5 degC/V and d_ss ~7.3 degC/A^2, R^2 0.999 (the split depends a little on the
+  mix). Heating states alone cannot separate them: at a fixed supply P and V_S both grow
+  with the duty, nearly collinear. Holding 90 degC takes duty 0.44 (T_C 21 degC), the 0.9
+  clamp reaches ~135 degC (V_S 0.93 V, near the boards' 0.95 V heating cutoff); every
+  cooling duty up to the clamp holds the wire below the passive temperature, duty -0.4 at
+  ~11 degC, and takes it from 85 to 39 degC in 1.7 s instead of 3.8 s (test_plant.py).
 - Wire contact 0.08 W/K: the wire lags the TED surface by C_wire / G = 0.1 s.
 - SMA: 0.25 mm NiTi over 30 mm (9.5 mg, 8 mJ/K), latent heat 24 J/g, transformation
   temperatures of a 70 degC Flexinol-like alloy, 4 % recoverable strain.
@@ -52,6 +68,9 @@ class PlantParams:
     ted_density_kg_per_m3, ted_specific_heat_j_per_kg_k, ted_conductivity_w_per_m_k:
         bulk material data of the slab (seed, sec. 3.2).
     ted_thickness_m, ted_width_m, ted_length_m: slab geometry; the wire lies along the length.
+    ted_fill_factor: share of the footprint the thermoelectric legs fill (0..1]. The slab
+        conducts through the legs only, with fill * k (the ceramics in series are thin and
+        good conductors), while its heat capacity is the whole slab's, legs plus ceramics.
     ted_nodes: finite-volume nodes through the thickness (>= 5), the end nodes on the two
         junction faces.
     seebeck_v_per_k: lumped Seebeck coefficient alpha of the module, V/K.
@@ -95,12 +114,13 @@ class PlantParams:
     ted_thickness_m: float = 1.2e-3
     ted_width_m: float = 5.0e-3
     ted_length_m: float = 30.0e-3
+    ted_fill_factor: float = 0.35
     ted_nodes: int = 7
-    seebeck_v_per_k: float = 0.0104
-    ted_resistance_ohm: float = 0.64
-    interface_resistance_k_per_w: float = 11.3
+    seebeck_v_per_k: float = 0.0102
+    ted_resistance_ohm: float = 0.68
+    interface_resistance_k_per_w: float = 9.0
 
-    supply_v: float = 3.0
+    supply_v: float = 2.2
     bridge_resistance_ohm: float = 0.1
 
     wire_diameter_m: float = 0.25e-3
@@ -147,6 +167,9 @@ class PlantParams:
                     raise ConfigError(f'PlantParams.{field.name} must be >= 0, got {value}')
             elif value <= 0.0:
                 raise ConfigError(f'PlantParams.{field.name} must be > 0, got {value}')
+        if self.ted_fill_factor > 1.0:
+            raise ConfigError(f'PlantParams.ted_fill_factor must be <= 1, '
+                              f'got {self.ted_fill_factor}')
         if not isinstance(self.ted_nodes, int) or self.ted_nodes < 5:
             raise ConfigError(f'PlantParams.ted_nodes must be an integer >= 5, '
                               f'got {self.ted_nodes!r}')
@@ -165,12 +188,17 @@ class PlantParams:
 
     @property
     def ted_conductance_w_per_k(self) -> float:
-        """Through-thickness thermal conductance K = k A / L of the slab, W/K (0.209)."""
-        return self.ted_conductivity_w_per_m_k * self.ted_area_m2 / self.ted_thickness_m
+        """Through-thickness thermal conductance K = fill k A / L of the module, W/K (0.073)."""
+        return (self.ted_fill_factor * self.ted_conductivity_w_per_m_k * self.ted_area_m2
+                / self.ted_thickness_m)
 
     @property
     def fourier_time_s(self) -> float:
-        """The seed's settling time of the gradient, (0.5 L)^2 rho c / k, s (eq. 9)."""
+        """The seed's settling time of the gradient, (0.5 L)^2 rho c / k, s (eq. 9).
+
+        With the legs' bulk k, as the seed computes it (0.28 s); the module's own gradient,
+        conducting through fill * k, settles in this over ted_fill_factor (0.79 s).
+        """
         return ((0.5 * self.ted_thickness_m) ** 2 * self.ted_density_kg_per_m3
                 * self.ted_specific_heat_j_per_kg_k / self.ted_conductivity_w_per_m_k)
 
@@ -215,7 +243,7 @@ class SegmentParams:
     seebeck_v_per_k: alpha, V/K. ted_resistance_ohm: R_TED, ohm.
     interface_resistance_k_per_w: R_HE, K/W. contact_conductance_w_per_k: wire to TED, W/K.
     wire_mass_kg: wire over the TED, kg. ted_capacity_j_per_k: slab capacity, J/K.
-    ted_conductance_w_per_k: slab through-conductance kA/L, W/K.
+    ted_conductance_w_per_k: module through-conductance fill k A / L, W/K.
     mf_c, ms_c, as_c, af_c: transformation temperatures, degC.
     """
 

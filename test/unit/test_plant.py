@@ -138,6 +138,8 @@ def test_step_response_dominant_time_constant_is_between_1_5_and_6_s() -> None:
     # The slowest mode from the tail (50 %..95 % of the rise), log-linear fit.
     tail = (fraction[:, 0, 0] > 0.5) & (fraction[:, 0, 0] < 0.95)
     slope = np.polyfit(trace.time_s[tail], np.log(1.0 - fraction[tail, 0, 0]), 1)[0]
+    print(f'\nstep response: t63 {t63.min():.2f}..{t63.max():.2f} s, slowest mode '
+          f'{-1.0 / slope:.2f} s')
     assert 1.5 < -1.0 / slope < 6.0
 
 
@@ -161,7 +163,7 @@ def test_heat_exchanger_warms_with_the_total_load_over_tens_of_seconds() -> None
     # A first-order plate would reach 1 - exp(-60/tau); use the half-time read off the run.
     t_half = time_s[np.argmax(rise >= 0.5 * rise[-1])]
     assert 5.0 < t_half < 40.0
-    assert rise[-1] > 1.0        # ~ 96 x 3 W x 0.03 K/W x (1 - e^-2.5)
+    assert rise[-1] > 1.0        # ~ 96 x 1 W x 0.03 K/W x (1 - e^-2.5)
 
 
 # -- SMA: latent heat and hysteresis -------------------------------------------------------
@@ -231,10 +233,12 @@ def test_hysteresis_update_conserves_enthalpy_and_moves_only_along_the_branches(
         np.testing.assert_allclose(new_temp + latent_k * new_xi, sensible + latent_k * xi,
                                    atol=1e-9)
         assert 0.0 <= new_xi[0] <= 1.0
+        # On a branch xi is recomputed from the enthalpy: it may move by rounding (1 ulp)
+        # even for a step of no heat (hypothesis found dq = -2e-309).
         if dq > 0:
-            assert new_xi[0] >= xi[0]
+            assert new_xi[0] >= xi[0] - 1e-12
         if dq < 0:
-            assert new_xi[0] <= xi[0]
+            assert new_xi[0] <= xi[0] + 1e-12
         heating = np.clip((new_temp - 68.0) / 10.0, 0.0, 1.0)
         cooling = np.clip((new_temp - 42.0) / 10.0, 0.0, 1.0)
         assert heating[0] - 1e-9 <= new_xi[0] <= cooling[0] + 1e-9
@@ -286,15 +290,140 @@ def test_open_circuit_ted_carries_no_current_and_behaves_like_an_undriven_one() 
     np.testing.assert_array_equal(opened.sma_temp_c, undriven.sma_temp_c)
 
 
+# -- the module as a heat pump: fill factor, active cooling, heating authority ----------------
+
+COOL_DUTY = -0.4          # a moderate cooling duty
+CLAMP = 0.9               # the boards' hardware duty clamp
+TRIP_A = 6.0              # stay well under the boards' 7.5 A over-current trip
+
+
+def hold_at(plant: Plant, temp_c: float, seconds: float) -> np.ndarray:
+    """Hold every wire at temp_c with a PI loop on its true temperature; return the duty."""
+    integral = np.zeros(plant.shape.shape)
+    duty = integral
+    for _ in range(steps(seconds)):
+        error_c = temp_c - plant.sma_temp_c
+        integral = integral + error_c * PERIOD_S
+        duty = np.clip(0.05 * error_c + 0.05 * integral, -CLAMP, CLAMP)
+        plant.step(duty)
+    return duty
+
+
+def test_the_module_conducts_through_its_legs_and_stores_heat_in_the_whole_slab() -> None:
+    p = default_plant_params()
+    full = dataclasses.replace(p, ted_fill_factor=1.0)
+    np.testing.assert_allclose(p.ted_conductance_w_per_k,
+                               p.ted_fill_factor * full.ted_conductance_w_per_k, rtol=1e-12)
+    assert p.ted_capacity_j_per_k == full.ted_capacity_j_per_k
+    # A Bi2Te3 module's figure of merit, Z = alpha^2 / (R K) ~ 2-2.5e-3 /K.
+    z_per_k = p.seebeck_v_per_k**2 / (p.ted_resistance_ohm * p.ted_conductance_w_per_k)
+    assert 1.8e-3 < z_per_k < 2.6e-3
+    seg = draw_segment_params(p, seed=0, spread=0.1)       # the spread acts on fill k A / L
+    relative = seg.ted_conductance_w_per_k / p.ted_conductance_w_per_k - 1.0
+    assert np.all(np.abs(relative) <= 0.1 + 1e-12) and relative.std() > 0.03
+
+
+COOL_TIME_DUTIES = np.array([0.0, -0.2, -0.3, COOL_DUTY, -0.5, -0.6, -0.7, -0.85, -CLAMP])
+
+
+def test_a_cooling_duty_takes_a_hot_segment_through_mf_much_faster_than_passive() -> None:
+    # One segment per axis: independent wires, sharing only the plate.
+    plant = Plant(shape=ArrayShape(COOL_TIME_DUTIES.size, 1), spread=0.0)
+    hold_at(plant, 85.0, 30.0)
+    np.testing.assert_allclose(plant.sma_temp_c, 85.0, atol=0.1)
+    assert np.all(plant.austenite_fraction == 1.0)
+    start_s = plant.time_s
+    trace = plant.run(np.broadcast_to(COOL_TIME_DUTIES[None, :, None],
+                                      (steps(15.0), COOL_TIME_DUTIES.size, 1)))
+    below = trace.sma_temp_c[:, :, 0] < 39.0
+    assert below[-1].all()
+    to_39_s = trace.time_s[np.argmax(below, axis=0)] - start_s
+    print('\n85 -> 39 degC: ' + ', '.join(f'duty {d:+.2f} {t:.2f} s'
+                                          for d, t in zip(COOL_TIME_DUTIES, to_39_s, strict=True)))
+    passive_s, active_s = to_39_s[0], to_39_s[COOL_TIME_DUTIES == COOL_DUTY][0]
+    assert active_s < 0.5 * passive_s
+    assert np.all(np.diff(to_39_s) < 0.0)            # the more cooling duty, the faster
+    assert np.all(trace.austenite_fraction[-1] == 0.0)             # through Mf (42 degC)
+    # Reversed against the back-EMF of the hot state: the largest current of all.
+    assert np.abs(trace.current_a).max() < TRIP_A
+
+
+@pytest.fixture(scope='module')
+def cooling_sweep() -> tuple[np.ndarray, np.ndarray, float]:
+    """Steady wire temperatures over cooling duties 0..-0.9 (duties, temps, plate)."""
+    duties = -np.linspace(0.0, CLAMP, 19)
+    plant = Plant(shape=ArrayShape(duties.size, 1), spread=0.0)
+    hold(plant, duties[:, None], 40.0)
+    return duties, plant.sma_temp_c[:, 0], plant.heat_exchanger_c
+
+
+def test_steady_cooling_holds_the_wire_below_the_passive_temperature() -> None:
+    plant = Plant(shape=ArrayShape(2, 1), spread=0.0)
+    hold(plant, np.array([[COOL_DUTY], [0.0]]), 40.0)
+    cooled_c, passive_c = plant.sma_temp_c[:, 0]
+    print(f'\nsteady state: duty {COOL_DUTY} {cooled_c:.1f} degC, passive {passive_c:.1f} '
+          f'degC, plate {plant.heat_exchanger_c:.2f} degC')
+    assert cooled_c < passive_c - 5.0
+    assert cooled_c < plant.heat_exchanger_c            # below the water: a heat pump
+
+
+def test_steady_cooling_beats_passive_at_every_duty_up_to_the_clamp(
+        cooling_sweep: tuple[np.ndarray, np.ndarray, float]) -> None:
+    duties, temps_c, plate_c = cooling_sweep
+    passive_c = temps_c[0]
+    beats = temps_c < passive_c
+    print(f'\nsteady cooling beats passive ({passive_c:.1f} degC, plate {plate_c:.2f}) for duty '
+          f'{duties[beats].max():+.2f}..{duties[beats].min():+.2f}; best at '
+          f'{duties[np.argmin(temps_c)]:+.2f}: {temps_c.min():.1f} degC')
+    assert np.all(beats[1:])
+    assert np.all(np.diff(temps_c) < 0.0)              # no optimum inside the clamp
+
+
+def test_holding_90_degc_takes_a_moderate_heating_duty() -> None:
+    plant = Plant(shape=ONE, spread=0.0)
+    duty = hold_at(plant, 90.0, 40.0)
+    held = float(duty[0, 0])
+    print(f'\nholding 90 degC (plate {plant.heat_exchanger_c:.2f} degC): duty {held:.3f}')
+    assert 0.25 < held < 0.6                        # headroom under the heating limit
+    hold(plant, held, 20.0)                         # and it is a steady state
+    np.testing.assert_allclose(plant.sma_temp_c, 90.0, atol=0.3)
+
+
+def test_currents_and_seebeck_voltages_stay_in_the_boards_ranges_from_20_to_110_degc(
+        ) -> None:
+    targets_c = np.array([[20.0], [60.0], [90.0], [110.0]])
+    plant = Plant(shape=ArrayShape(4, 1), spread=0.0)
+    integral = np.zeros((4, 1))
+    for _ in range(steps(40.0)):                      # hold_at, one target per segment
+        error_c = targets_c - plant.sma_temp_c
+        integral += error_c * PERIOD_S
+        period = plant.step(np.clip(0.05 * error_c + 0.05 * integral, -CLAMP, CLAMP))
+    np.testing.assert_allclose(plant.sma_temp_c, targets_c, atol=0.2)
+    amplitude_a = np.abs(period.current_a)
+    assert np.all((amplitude_a > 1.5) & (amplitude_a < 5.0)), amplitude_a
+    assert np.all(np.abs(period.seebeck_v) < 1.0), period.seebeck_v
+    # Full reversal from each held state, then full heating back from the cold end.
+    reversed_ = plant.run(np.full((steps(5.0), 4, 1), -CLAMP))
+    heated = plant.run(np.full((steps(5.0), 4, 1), CLAMP))
+    for trace in (reversed_, heated):
+        assert np.abs(trace.current_a).max() < TRIP_A
+        in_range = (trace.sma_temp_c >= 0.0) & (trace.sma_temp_c <= 110.0)
+        assert np.all(np.abs(trace.seebeck_v[in_range]) < 1.0)
+
+
 # -- the seed's models fitted to the simulator ----------------------------------------------
 
-HEATING_DUTIES = np.linspace(0.1, 0.42, 10)
-COOLING_DUTIES = -np.linspace(0.25, 0.65, 6)
+HEATING_DUTIES = np.linspace(0.1, 0.55, 10)       # wire ~40..100 degC
+COOLING_DUTIES = -np.linspace(0.1, 0.6, 6)        # wire ~8..19 degC, below the water
 
 
 @pytest.fixture(scope='module')
 def static_fit() -> dict[str, float]:
-    """Eq. 5 fitted to steady states, heating and cooling, ~40..100 degC, spread 0."""
+    """Eq. 5 fitted to steady states, spread 0: heating ~40..100 degC, and cooling.
+
+    The cooling states (V_S < 0 with P > 0) are what separates d_ss from b_ss: over
+    heating states alone, at a fixed supply, P and V_S both grow with the duty.
+    """
     duty = np.concatenate([HEATING_DUTIES, COOLING_DUTIES]).reshape(2, 8)
     plant = Plant(shape=ArrayShape(2, 8), spread=0.0)
     period = hold(plant, duty, 40.0)
@@ -409,6 +538,7 @@ def test_wrong_open_circuit_mask_and_duty_sequence_are_rejected() -> None:
 
 
 @pytest.mark.parametrize('change', [dict(ted_nodes=4), dict(ted_thickness_m=0.0),
+                                    dict(ted_fill_factor=0.0), dict(ted_fill_factor=1.5),
                                     dict(mf_c=60.0), dict(as_c=80.0),
                                     dict(foam_conductance_w_per_k=-1.0),
                                     dict(supply_v=float('nan'))])
