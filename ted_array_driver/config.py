@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 import pathlib
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Union
 
 import yaml
@@ -246,6 +246,12 @@ class DriverConfig:
     start_enabled: bool
     action_timeout_s: float
     frame_id: str
+    #: The parameter values this configuration was built from.
+    parameters: Mapping[str, Any] = field(default_factory=dict, repr=False, compare=False)
+
+    def with_changes(self, **changes: Any) -> DriverConfig:
+        """Return the configuration with some parameters changed (validated as a whole)."""
+        return DriverConfig.from_parameters({**self.parameters, **changes})
 
     @classmethod
     def from_parameters(cls, values: Mapping[str, Any]) -> DriverConfig:
@@ -254,6 +260,9 @@ class DriverConfig:
         if v['heat_exchanger_board'] >= v['axes']:
             raise ConfigError(f'heat_exchanger_board {v["heat_exchanger_board"]} is not one of '
                               f'the {v["axes"]} configured boards')
+        if v['hot_setpoint_c'] >= v['max_temp_c']:
+            raise ConfigError(f'hot_setpoint_c {v["hot_setpoint_c"]:g} degC must be below '
+                              f'max_temp_c {v["max_temp_c"]:g} degC')
         rate = float(v['estimation_rate_hz'])
         if not float(200.0 / rate).is_integer():
             raise ConfigError(f'estimation_rate_hz {rate:g} must divide the 200 Hz sample rate '
@@ -289,4 +298,5 @@ class DriverConfig:
             start_enabled=bool(v['start_enabled']),
             action_timeout_s=float(v['action_timeout_s']),
             frame_id=str(v['frame_id']),
+            parameters=dict(v),
         )

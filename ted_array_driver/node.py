@@ -1,36 +1,479 @@
-"""The driver node: ROS 2 shell around the estimation and control core."""
+"""The driver node: the ROS 2 shell around :class:`ted_array_driver.driver.ArrayDriver`.
+
+`ros2 run ted_array_driver driver`. Frames from the bus arrive on python-can's Notifier
+thread and are queued; a guard condition wakes the executor, which drains the queue into
+the core, so all state changes happen on the executor's thread. Each completed cycle's
+commands go out at once, then its state is published.
+"""
 
 from __future__ import annotations
 
-import rclpy
-from rclpy.executors import ExternalShutdownException
-from rclpy.node import Node
+import array
+import collections
+import math
+import threading
+import time
+from typing import Any
 
+import can
+import numpy as np
+import numpy.typing as npt
+from builtin_interfaces.msg import Duration
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.action.server import ServerGoalHandle
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.task import Future
+from sensor_msgs.msg import Temperature
+from std_srvs.srv import SetBool
+from ted_array_msgs.action import SetTendons
+from ted_array_msgs.msg import ArrayState, BoardReadings, SegmentTemperatures, TendonGoals
+
+from ted_array_driver.calibration import Calibration
+from ted_array_driver.can_bus import open_bus
 from ted_array_driver.config import DRIVER_PARAMS, DriverConfig
+from ted_array_driver.driver import (
+    HEARTBEAT_INTERVAL_S,
+    ArrayDriver,
+    BoardState,
+    CycleResult,
+    CycleState,
+)
+from ted_array_driver.errors import CalibrationError, ConfigError
+from ted_array_driver.estimation import EstimatorParams
+from ted_array_driver.geometry import SEGMENTS_PER_AXIS, ArrayShape
+from ted_array_driver.protocol import ReportPart
 from ted_array_driver.ros_params import declare_from_specs
+from ted_array_driver.ros_run import run
+
+#: Consecutive send failures after which the bus is closed and opened again.
+REOPEN_AFTER_FAILURES = 20
+#: Cycle latencies kept for the statistics in /diagnostics.
+LATENCY_WINDOW = 2000
+#: Frame index (id & 0xF) of the last frame of a board report: DRIVE_C, REPORT_FD.
+_LAST_REPORT_FRAMES = (int(ReportPart.DRIVE_C), int(ReportPart.REPORT_FD))
+#: Housekeeping period: heartbeat, stale detection, late cycles, s.
+TIMER_PERIOD_S = HEARTBEAT_INTERVAL_S
+
+
+def _f32(values: npt.ArrayLike) -> array.array[float]:
+    return array.array('f', np.asarray(values, dtype=np.float32).tobytes())
+
+
+def _u8(values: npt.ArrayLike) -> array.array[int]:
+    return array.array('B', np.asarray(values, dtype=np.uint8).tobytes())
 
 
 class DriverNode(Node):
-    """Talks to the 12 boards, estimates and controls every segment."""
+    """Talks to the boards, estimates and controls every segment, serves the hand controller."""
 
-    def __init__(self) -> None:
-        super().__init__('ted_array_driver')
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('ted_array_driver', **kwargs)
         self.config = DriverConfig.from_parameters(
             declare_from_specs(self, DRIVER_PARAMS, 'driver.yaml'))
+        cfg = self.config
+        self.core = ArrayDriver(cfg, self._load_calibration(), time.monotonic())
+        self.shape = self.core.shape
+        self._inbox: collections.deque[tuple[float, can.Message]] = collections.deque()
+        self._wake_pending = threading.Event()
+        self._wake = self.create_guard_condition(self._drain)
+        self._bus_lock = threading.Lock()
+        self.send_errors = 0
+        self.reopens = 0
+        self._consecutive_failures = 0
+        self._latencies_ms: collections.deque[float] = collections.deque(maxlen=LATENCY_WINDOW)
+        self._last_arrival_s = 0.0
+        self._cycle_waiters: list[Future] = []
+        self._goal_owner: dict[int, ServerGoalHandle] = {}
+        self.bus: can.BusABC | None = None
+        self.notifier: can.Notifier | None = None
+        self._open_bus()
+
+        self.state_pub = self.create_publisher(ArrayState, 'state', 10)
+        self.temperature_pub = self.create_publisher(SegmentTemperatures, 'temperature', 10)
+        self.readings_pub = self.create_publisher(BoardReadings, 'readings', 10)
+        self.hx_pub = self.create_publisher(Temperature, 'heat_exchanger_temperature', 10)
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_subscription(TendonGoals, 'tendon_goals', self._on_goals, 10)
+        self.create_subscription(SegmentTemperatures, 'setpoint_override', self._on_override, 10)
+        self.create_subscription(SegmentTemperatures, 'reference_temperature',
+                                 self._on_reference, 10)
+        self.create_service(SetBool, 'enable', self._on_enable)
+        self._action = ActionServer(
+            self, SetTendons, 'set_tendons', execute_callback=self._execute_set_tendons,
+            goal_callback=self._on_goal_request, cancel_callback=lambda _: CancelResponse.ACCEPT)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.create_timer(TIMER_PERIOD_S, self._on_timer)
+        self.create_timer(1.0, self._publish_diagnostics)
+        self._send(self.core.set_enabled(cfg.start_enabled))
+        if not cfg.calibration_file:
+            self.get_logger().warn(
+                "no calibration_file: using the seed's b_ss = 98.4 degC/V and d_ss = 7.37 "
+                "degC/A^2 for every segment; estimates will be off by the segments' spread")
         self.get_logger().info(
-            f'driver up: CAN {self.config.can.interface}:{self.config.can.channel}')
+            f'driver up: {cfg.axes} boards on {cfg.can.interface}:{cfg.can.channel} '
+            f'({self.core.profile.value}, {cfg.estimation_rate_hz:g} Hz, bus load '
+            f'{100 * self.core.bus_load:.0f}%), feedback {cfg.feedback}, '
+            f'{"enabled" if self.core.enabled else "disabled"}')
+
+    # -- setup ------------------------------------------------------------------------------
+
+    def _load_calibration(self) -> EstimatorParams:
+        cfg = self.config
+        shape = ArrayShape(cfg.axes, SEGMENTS_PER_AXIS)
+        if not cfg.calibration_file:
+            return Calibration.seed_default(shape, cfg.estimation_rate_hz).params
+        calibration = Calibration.load(cfg.calibration_file, shape)
+        self.get_logger().info(
+            f'calibration {cfg.calibration_file}: fitted at {calibration.rate_hz:g} Hz on '
+            f'{calibration.provenance.source}')
+        return calibration.at_rate(cfg.estimation_rate_hz).params
+
+    def _open_bus(self) -> None:
+        can_cfg = self.config.can
+        self.bus = open_bus(can_cfg.interface, can_cfg.channel, can_cfg.fd, can_cfg.bitrate,
+                            can_cfg.data_bitrate)
+        self.notifier = can.Notifier(self.bus, [self._on_frame], timeout=0.1)
+
+    def _reopen_bus(self) -> None:
+        self.get_logger().error('CAN bus keeps failing: closing and opening it again')
+        self.reopens += 1
+        with self._bus_lock:
+            self._close_bus()
+            try:
+                self._open_bus()
+            except (can.CanError, OSError, ValueError) as exc:
+                self.get_logger().error(f'cannot reopen the CAN bus: {exc}')
+        self.core.assembler.reset()
+
+    def _close_bus(self) -> None:
+        if self.notifier is not None:
+            self.notifier.stop(timeout=1.0)
+            self.notifier = None
+        if self.bus is not None:
+            self.bus.shutdown()
+            self.bus = None
+
+    # -- frames in (Notifier thread) ------------------------------------------------------------
+
+    def _on_frame(self, msg: can.Message) -> None:
+        inbox = self._inbox
+        inbox.append((time.monotonic(), msg))
+        # Wake the executor when a board's report is complete (its last frame arrived), not
+        # on every frame: each executor wake-up costs more than decoding a whole cycle. The
+        # timer drains whatever else is queued (foreign frames, reports missing a frame).
+        if (msg.arbitration_id & 0xF in _LAST_REPORT_FRAMES or len(inbox) > 256) and (
+                not self._wake_pending.is_set()):
+            self._wake_pending.set()
+            self._wake.trigger()
+
+    # -- executor thread --------------------------------------------------------------------------
+
+    def _drain(self) -> None:
+        self._wake_pending.clear()
+        inbox = self._inbox
+        core = self.core
+        while inbox:
+            arrival_s, msg = inbox.popleft()
+            core.receive(msg, arrival_s)
+            self._last_arrival_s = arrival_s
+        self._run_cycles(time.monotonic())
+
+    def _on_timer(self) -> None:
+        self._drain()
+        now = time.monotonic()
+        self._send([self.core.heartbeat()] + self.core.housekeeping(now))
+        self._run_cycles(now)
+
+    def _run_cycles(self, now_s: float) -> None:
+        for result in self.core.poll(now_s):
+            self._send(result.commands)
+            self._latencies_ms.append(1e3 * (time.monotonic() - self._last_arrival_s))
+            self._publish(result)
+
+    def _send(self, frames: list[can.Message]) -> None:
+        if not frames:
+            return
+        failed = False
+        with self._bus_lock:
+            bus = self.bus
+            for msg in frames:
+                if bus is None:
+                    failed = True
+                    break
+                try:
+                    bus.send(msg, timeout=0.002)
+                except (can.CanError, OSError) as exc:
+                    self.send_errors += 1
+                    failed = True
+                    self.get_logger().warn(f'CAN send failed: {exc}',
+                                           throttle_duration_sec=1.0)
+        if failed:
+            self._consecutive_failures += 1
+            if self._consecutive_failures >= REOPEN_AFTER_FAILURES:
+                self._consecutive_failures = 0
+                self._reopen_bus()
+        else:
+            self._consecutive_failures = 0
+
+    # -- publishing -------------------------------------------------------------------------------
+
+    def _publish(self, result: CycleResult) -> None:
+        s = result.state
+        stamp = self.get_clock().now().to_msg()
+        frame_id = self.config.frame_id
+        shape = self.shape
+        msg = ArrayState()
+        msg.header.stamp = stamp
+        msg.header.frame_id = frame_id
+        msg.axes, msg.segments_per_axis = shape.axes, shape.segments_per_axis
+        msg.cycle = s.cycle
+        msg.enabled = s.enabled
+        msg.feedback = s.feedback
+        msg.heat_exchanger_c = float(s.heat_exchanger_c)
+        msg.temperature_c = _f32(s.temperature_c)
+        msg.static_temperature_c = _f32(s.static_temperature_c)
+        msg.setpoint_c = _f32(s.setpoint_c)
+        msg.seebeck_v = _f32(s.seebeck_v)
+        msg.current_a = _f32(s.current_a)
+        msg.duty = _f32(s.duty)
+        msg.phase = _u8(s.phase)
+        msg.segment_fault = _u8(s.segment_fault)
+        msg.goal_hot_segments = _u8(s.goal)
+        msg.hot_segments = _u8(s.hot_segments)
+        msg.board_status = _u8(s.board_status)
+        self.state_pub.publish(msg)
+
+        temperature = SegmentTemperatures()
+        temperature.header = msg.header
+        temperature.axes, temperature.segments_per_axis = msg.axes, msg.segments_per_axis
+        temperature.temperature_c = msg.temperature_c
+        self.temperature_pub.publish(temperature)
+
+        readings = BoardReadings()
+        readings.header = msg.header
+        readings.axes, readings.segments_per_axis = msg.axes, msg.segments_per_axis
+        readings.rate_hz = float(s.rate_hz)
+        readings.cycle = s.cycle
+        readings.heat_exchanger_c = msg.heat_exchanger_c
+        readings.seebeck_v = msg.seebeck_v
+        readings.current_a = msg.current_a
+        readings.duty = _f32(s.applied_duty)
+        readings.joule_a2 = _f32(s.joule_a2)
+        readings.valid = _u8(s.valid)
+        self.readings_pub.publish(readings)
+
+        hx = Temperature()
+        hx.header = msg.header
+        hx.temperature = msg.heat_exchanger_c
+        hx.variance = 0.0025      # the thermocouple's (0.05 degC)^2
+        self.hx_pub.publish(hx)
+
+        waiters, self._cycle_waiters = self._cycle_waiters, []
+        for future in waiters:
+            if not future.done():
+                future.set_result(s)
+
+    def latency_stats_ms(self) -> tuple[float, float]:
+        """Return the median and 99th percentile of recent cycle latencies, ms."""
+        if not self._latencies_ms:
+            return math.nan, math.nan
+        values = np.fromiter(self._latencies_ms, dtype=np.float64)
+        return float(np.percentile(values, 50)), float(np.percentile(values, 99))
+
+    def _publish_diagnostics(self) -> None:
+        core = self.core
+        counts = core.assembler.counts()
+        now = time.monotonic()
+        diag = DiagnosticArray()
+        diag.header.stamp = self.get_clock().now().to_msg()
+        p50, p99 = self.latency_stats_ms()
+        c = core.counters
+        bus = DiagnosticStatus(
+            level=DiagnosticStatus.OK, name=f'{self.get_name()}: CAN bus',
+            hardware_id=f'{self.config.can.interface}:{self.config.can.channel}')
+        bus.message = 'ok'
+        if self.send_errors or c.decode_errors:
+            bus.level = DiagnosticStatus.WARN
+            bus.message = 'errors on the bus (see values)'
+        bus.values = [KeyValue(key=k, value=str(v)) for k, v in (
+            ('frames_received', c.frames), ('decode_errors', c.decode_errors),
+            ('last_decode_error', c.last_decode_error), ('host_frames_seen', c.foreign_frames),
+            ('send_errors', self.send_errors), ('bus_reopens', self.reopens),
+            ('cycles', c.cycles), ('late_cycles', c.late_cycles),
+            ('latency_p50_ms', f'{p50:.3f}'), ('latency_p99_ms', f'{p99:.3f}'),
+            ('bus_load_worst_case_pct', f'{100 * core.bus_load:.1f}'),
+            ('profile', core.profile.value))]
+        diag.status.append(bus)
+        states = core.last_status
+        for a in range(self.shape.axes):
+            status = DiagnosticStatus(name=f'{self.get_name()}: board {a}',
+                                      hardware_id=f'axis {a}')
+            age = now - core.last_seen_s[a]
+            flags = states[a].flags if states[a] is not None else None
+            if core.stale[a]:
+                status.level, status.message = DiagnosticStatus.ERROR, 'stale: no data'
+            elif flags and flags & ~0x10:
+                status.level, status.message = DiagnosticStatus.WARN, f'flags {flags!r}'
+            else:
+                status.level, status.message = DiagnosticStatus.OK, 'ok'
+            status.values = [KeyValue(key=k, value=str(v)) for k, v in (
+                ('reports', int(c.reports[a])), ('sequence_gaps', int(counts.gaps[a])),
+                ('incomplete_reports', int(counts.abandoned[a])),
+                ('duplicate_frames', int(counts.duplicates[a])),
+                ('stale_frames', int(counts.stale[a])),
+                ('stale_events', int(c.stale_events[a])),
+                ('age_s', f'{age:.3f}' if math.isfinite(age) else 'never'),
+                ('flags', repr(flags)))]
+            diag.status.append(status)
+        self.diagnostics_pub.publish(diag)
+
+    # -- ROS inputs -------------------------------------------------------------------------------
+
+    def _on_goals(self, msg: TendonGoals) -> None:
+        try:
+            self.core.set_goals(np.frombuffer(bytes(msg.axis), np.uint8).astype(np.int64),
+                                np.frombuffer(bytes(msg.hot_segments), np.uint8).astype(np.int64))
+        except ValueError as exc:
+            self.get_logger().warn(f'tendon_goals rejected: {exc}')
+
+    def _on_override(self, msg: SegmentTemperatures) -> None:
+        try:
+            self._check_shape(msg)
+            self.core.set_override(np.asarray(msg.temperature_c, dtype=np.float64).reshape(
+                self.shape.shape))
+        except ValueError as exc:
+            self.get_logger().warn(f'setpoint_override rejected: {exc}')
+
+    def _on_reference(self, msg: SegmentTemperatures) -> None:
+        try:
+            self._check_shape(msg)
+            self.core.set_reference(np.asarray(msg.temperature_c, dtype=np.float64).reshape(
+                self.shape.shape), time.monotonic())
+        except ValueError as exc:
+            self.get_logger().warn(f'reference_temperature rejected: {exc}',
+                                   throttle_duration_sec=5.0)
+
+    def _check_shape(self, msg: SegmentTemperatures) -> None:
+        shape = self.shape
+        if (msg.axes, msg.segments_per_axis) != (shape.axes, shape.segments_per_axis) or len(
+                msg.temperature_c) != shape.size:
+            raise ValueError(f'expected {shape.axes} x {shape.segments_per_axis} = {shape.size} '
+                             f'values, got {msg.axes} x {msg.segments_per_axis} with '
+                             f'{len(msg.temperature_c)}')
+
+    def _on_enable(self, request: SetBool.Request, response: SetBool.Response
+                   ) -> SetBool.Response:
+        self._send(self.core.set_enabled(bool(request.data)))
+        response.success = True
+        response.message = 'outputs enabled' if request.data else 'outputs disabled'
+        self.get_logger().info(response.message)
+        return response
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        try:
+            config = self.config.with_changes(**{p.name: p.value for p in params})
+            self.core.set_config(config)
+        except ConfigError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        self.config = config
+        return SetParametersResult(successful=True)
+
+    # -- the set_tendons action -------------------------------------------------------------------
+
+    def _on_goal_request(self, goal: SetTendons.Goal) -> GoalResponse:
+        try:
+            self._validate_goal(goal)
+        except ValueError as exc:
+            self.get_logger().warn(f'set_tendons goal rejected: {exc}')
+            return GoalResponse.REJECT
+        return GoalResponse.ACCEPT
+
+    def _validate_goal(self, goal: SetTendons.Goal) -> None:
+        axes, counts = bytes(goal.axis), bytes(goal.hot_segments)
+        if len(axes) != len(counts) or not axes:
+            raise ValueError(f'axis and hot_segments must be non-empty and of equal length, '
+                             f'got {len(axes)} and {len(counts)}')
+        if max(axes) >= self.shape.axes:
+            raise ValueError(f'axis {max(axes)} out of range 0..{self.shape.axes - 1}')
+        if max(counts) > self.shape.segments_per_axis:
+            raise ValueError(f'hot_segments {max(counts)} above '
+                             f'{self.shape.segments_per_axis}')
+        if len(set(axes)) != len(axes):
+            raise ValueError('an axis appears twice')
+        if not math.isfinite(goal.timeout_s) or goal.timeout_s < 0.0:
+            raise ValueError(f'timeout_s must be >= 0, got {goal.timeout_s}')
+
+    def _next_cycle(self) -> Future:
+        future = Future()
+        self._cycle_waiters.append(future)
+        return future
+
+    async def _execute_set_tendons(self, handle: ServerGoalHandle) -> SetTendons.Result:
+        goal = handle.request
+        axes = list(bytes(goal.axis))
+        counts = list(bytes(goal.hot_segments))
+        started = time.monotonic()
+        timeout = goal.timeout_s or self.config.action_timeout_s
+        result = SetTendons.Result()
+        for a in axes:
+            previous = self._goal_owner.get(a)
+            if previous is not None and previous.is_active:
+                previous.abort()     # superseded; its execute loop notices and returns
+            self._goal_owner[a] = handle
+        self.core.set_goals(axes, counts)
+        state: CycleState | None = None
+        while True:
+            state = await self._next_cycle()
+            elapsed = time.monotonic() - started
+            reached_counts = [int(state.hot_segments[a]) for a in axes]
+            result.hot_segments = reached_counts
+            result.elapsed = Duration(sec=int(elapsed), nanosec=int((elapsed % 1) * 1e9))
+            if not handle.is_active:
+                result.success = False
+                result.message = 'superseded by a newer goal on the same axis'
+                return result
+            if handle.is_cancel_requested:
+                self.core.set_goals(axes, reached_counts)   # stay where we are
+                handle.canceled()
+                result.success = False
+                result.message = 'canceled'
+                return result
+            if all(state.reached[a] for a in axes):
+                handle.succeed()
+                result.success = True
+                result.message = f'reached in {elapsed:.2f} s'
+                return result
+            bad = [a for a in axes if not state.reachable[a]
+                   or state.board_status[a] in (BoardState.STALE, BoardState.FAULT)]
+            if bad or not state.enabled:
+                handle.abort()
+                result.success = False
+                result.message = (f'axis {bad[0]} cannot reach its goal: board '
+                                  f'{BoardState(int(state.board_status[bad[0]])).name.lower()}, '
+                                  f'{int(np.count_nonzero(state.segment_fault[bad[0]] == 0))}'
+                                  ' healthy segments' if bad else 'outputs disabled')
+                return result
+            if elapsed > timeout:
+                handle.abort()
+                result.success = False
+                result.message = f'timeout after {elapsed:.1f} s'
+                return result
+            feedback = SetTendons.Feedback(hot_segments=reached_counts, elapsed_s=elapsed)
+            handle.publish_feedback(feedback)
+
+    # -- shutdown ---------------------------------------------------------------------------------
+
+    def shutdown(self) -> None:
+        """Zero every output, then close the bus (SIGINT, SIGTERM, destruction)."""
+        if self.bus is not None:
+            self.core.enabled = False
+            self._send(self.core.zero_commands() + [self.core.heartbeat()])
+        self._close_bus()
 
 
 def main(args: list[str] | None = None) -> None:
     """Entry point of ``ros2 run ted_array_driver driver``."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = DriverNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run(DriverNode, args, fatal=(ConfigError, CalibrationError, can.CanError, OSError))

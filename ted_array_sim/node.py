@@ -1,21 +1,63 @@
-"""The simulator node: ROS 2 shell around the plant and the board emulation."""
+"""The simulator node: the twelve boards and the array's physics behind a python-can bus.
+
+`ros2 run ted_array_driver sim`. A simulation thread runs :class:`Simulation` one PWM
+period at a time, paced to ``rate_factor`` times real time: it hands the host's frames from
+the bus to the emulated boards and sends their reports. The ROS side publishes the truth
+the way the seed's calibration thermocouples gave it (``reference_temperature``) and a
+richer ``truth`` topic, and offers the ``inject_fault`` service.
+"""
 
 from __future__ import annotations
 
-import rclpy
-from rclpy.executors import ExternalShutdownException
-from rclpy.node import Node
+import math
+import threading
+import time
 
+import can
+import numpy as np
+from rclpy.node import Node
+from ted_array_msgs.msg import SegmentTemperatures, SimTruth
+from ted_array_msgs.srv import InjectFault
+
+from ted_array_driver.can_bus import open_bus
 from ted_array_driver.config import ParamSpec, check_parameters
+from ted_array_driver.errors import ConfigError
+from ted_array_driver.protocol import REPORT_ID, Profile
 from ted_array_driver.ros_params import declare_from_specs
+from ted_array_driver.ros_run import run
+from ted_array_sim.firmware import Fault
+from ted_array_sim.link import LinkFaults
+from ted_array_sim.simulation import Simulation
 
 SIM_PARAMS: tuple[ParamSpec, ...] = (
-    ParamSpec('can_interface', 'str', 'python-can interface', read_only=True),
+    ParamSpec('can_interface', 'str', 'python-can interface: virtual (one process), '
+              'udp_multicast (test namespace), socketcan (vcan)', read_only=True),
     ParamSpec('can_channel', 'str', 'python-can channel', read_only=True),
-    ParamSpec('can_fd', 'bool', 'use the CAN FD profile', read_only=True),
-    ParamSpec('seed', 'int', 'random seed of spread and noise', minimum=0, read_only=True),
-    ParamSpec('rate_factor', 'float', 'simulated seconds per wall-clock second',
-              minimum=0.01, maximum=1000.0, read_only=True),
+    ParamSpec('can_fd', 'bool', 'CAN FD profile (48-byte reports at 200 Hz)', read_only=True),
+    ParamSpec('axes', 'int', 'number of boards simulated', minimum=1, maximum=12,
+              read_only=True),
+    ParamSpec('seed', 'int', 'random seed of spread and noise: the run is deterministic '
+              'given it', minimum=0, read_only=True),
+    ParamSpec('spread', 'float', 'per-segment manufacturing spread (fraction)', minimum=0.0,
+              maximum=0.3, read_only=True),
+    ParamSpec('rate_factor', 'float', 'simulated seconds per wall-clock second (1.0 = real '
+              'time)', minimum=0.01, maximum=1000.0, read_only=True),
+    ParamSpec('truth_rate_hz', 'float', 'publishing rate of reference_temperature and truth, '
+              'in simulated time, Hz', minimum=1.0, maximum=200.0, read_only=True),
+    ParamSpec('reference_noise_c', 'float', 'rms noise of the reference thermocouples, degC',
+              minimum=0.0, maximum=5.0, read_only=True),
+    ParamSpec('silent_boards', 'int[]', 'boards that send nothing from the start (faults); '
+              '-1 = none', minimum=-1, maximum=11),
+    ParamSpec('drop_probability', 'float', 'probability that a board frame is lost',
+              minimum=0.0, maximum=1.0),
+    ParamSpec('duplicate_probability', 'float', 'probability that a board frame is sent twice',
+              minimum=0.0, maximum=1.0),
+    ParamSpec('reorder_probability', 'float', 'probability that a board frame is delayed '
+              'behind later ones (by up to one report)', minimum=0.0, maximum=1.0),
+    ParamSpec('corrupt_probability', 'float', 'probability that a board frame has a bit '
+              'flipped', minimum=0.0, maximum=1.0),
+    ParamSpec('latency_s', 'float', 'latency added to every board frame, s', minimum=0.0,
+              maximum=1.0),
 )
 
 
@@ -24,21 +66,133 @@ class SimNode(Node):
 
     def __init__(self) -> None:
         super().__init__('ted_array_sim')
-        self.params = check_parameters(SIM_PARAMS, declare_from_specs(
-            self, SIM_PARAMS, 'sim.yaml'))
-        self.get_logger().info(f'sim up: seed {self.params["seed"]}')
+        p = check_parameters(SIM_PARAMS, declare_from_specs(self, SIM_PARAMS, 'sim.yaml'))
+        self.params = p
+        self.rate_factor = float(p['rate_factor'])
+        link = LinkFaults(drop=p['drop_probability'], duplicate=p['duplicate_probability'],
+                          reorder=p['reorder_probability'], corrupt=p['corrupt_probability'],
+                          latency_s=p['latency_s'])
+        self.sim = Simulation(axes=p['axes'], profile=Profile.FD if p['can_fd'] else
+                              Profile.CLASSIC, seed=p['seed'], spread=p['spread'],
+                              link_faults=link)
+        for board in p['silent_boards']:
+            if board >= 0:
+                self.sim.inject(Fault.SILENT, board, None, 0.0, 0.0)
+        self._rng = np.random.default_rng(p['seed'] + 7919)
+        self._lock = threading.Lock()        # guards self.sim between the two threads
+        # No receive filters: python-can's recv(timeout=0) returns None at the first frame a
+        # filter drops, which would end the drain below early (udp_multicast echoes our own
+        # reports back to us). Board frames are skipped by id instead.
+        self.bus = open_bus(p['can_interface'], p['can_channel'], p['can_fd'])
+        self.reference_pub = self.create_publisher(
+            SegmentTemperatures, 'reference_temperature', 10)
+        self.truth_pub = self.create_publisher(SimTruth, 'truth', 10)
+        self.create_service(InjectFault, 'inject_fault', self._on_inject_fault)
+        self._truth_period_s = 1.0 / float(p['truth_rate_hz'])
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name='simulation', daemon=True)
+        self._thread.start()
+        self.get_logger().info(
+            f'sim up: {p["axes"]} boards on {p["can_interface"]}:{p["can_channel"]}, seed '
+            f'{p["seed"]}, {self.rate_factor:g}x real time')
+
+    # -- simulation thread ---------------------------------------------------------------------
+
+    def _run(self) -> None:
+        sim = self.sim
+        period = sim.plant.PWM_PERIOD_S
+        wall0 = time.monotonic()
+        next_truth = 0.0
+        try:
+            while not self._stop.is_set():
+                with self._lock:
+                    while True:      # the host's frames that arrived meanwhile
+                        msg = self.bus.recv(timeout=0.0)
+                        if msg is None:
+                            break
+                        if msg.arbitration_id < REPORT_ID or msg.is_extended_id:
+                            sim.deliver(msg)
+                    frames = sim.step()
+                    sim_time = sim.time_s
+                    if sim_time >= next_truth:
+                        next_truth += self._truth_period_s
+                        self._publish_truth()
+                for msg in frames:
+                    try:
+                        self.bus.send(msg)
+                    except can.CanError as exc:
+                        self.get_logger().warn(f'send failed: {exc}',
+                                               throttle_duration_sec=1.0)
+                # Pace: simulated time runs rate_factor times faster than the wall clock.
+                ahead = sim_time / self.rate_factor - (time.monotonic() - wall0)
+                if ahead > 0.0:
+                    self._stop.wait(ahead)
+                elif ahead < -1.0:
+                    wall0 += -ahead - period      # far behind (e.g. suspended): do not sprint
+        except Exception as exc:  # noqa: BLE001 - a dead sim thread must be visible
+            if not self._stop.is_set():
+                self.get_logger().error(f'simulation stopped: {exc!r}')
+                raise
+
+    def _publish_truth(self) -> None:
+        plant = self.sim.plant
+        shape = self.sim.shape
+        stamp = self.get_clock().now().to_msg()
+        truth_c = plant.sma_temp_c
+        reference = SegmentTemperatures()
+        reference.header.stamp = stamp
+        reference.header.frame_id = 'ted_array'
+        reference.axes, reference.segments_per_axis = shape.axes, shape.segments_per_axis
+        noise = float(self.params['reference_noise_c'])
+        measured = truth_c + noise * self._rng.standard_normal(shape.shape) if noise else truth_c
+        reference.temperature_c = measured.astype(np.float32).ravel().tolist()
+        self.reference_pub.publish(reference)
+        truth = SimTruth()
+        truth.header = reference.header
+        truth.axes, truth.segments_per_axis = shape.axes, shape.segments_per_axis
+        truth.sim_time_s = plant.time_s
+        truth.heat_exchanger_c = plant.heat_exchanger_c
+        truth.sma_temperature_c = truth_c.astype(np.float32).ravel().tolist()
+        truth.ted_top_c = plant.ted_top_c.astype(np.float32).ravel().tolist()
+        truth.austenite_fraction = plant.austenite_fraction.astype(np.float32).ravel().tolist()
+        truth.displacement_m = plant.displacement_m.astype(np.float32).tolist()
+        self.truth_pub.publish(truth)
+
+    # -- ROS side ------------------------------------------------------------------------------
+
+    def _on_inject_fault(self, request: InjectFault.Request,
+                         response: InjectFault.Response) -> InjectFault.Response:
+        try:
+            fault = Fault(request.fault)
+        except ValueError:
+            response.success = False
+            response.message = f'unknown fault {request.fault}'
+            return response
+        axes = self.sim.shape.axes
+        axis = None if request.axis == 255 else int(request.axis)
+        ted = None if request.segment == 255 else int(request.segment)
+        if (axis is not None and axis >= axes) or (ted is not None and ted >= 8):
+            response.success = False
+            response.message = f'no board {request.axis} / segment {request.segment}'
+            return response
+        if not math.isfinite(request.value) or not math.isfinite(request.duration_s):
+            response.success = False
+            response.message = 'value and duration_s must be finite'
+            return response
+        with self._lock:
+            self.sim.inject(fault, axis, ted, float(request.value), float(request.duration_s))
+        response.success = True
+        response.message = f'{fault.name} on board {request.axis} segment {request.segment}'
+        self.get_logger().info(f'fault injected: {response.message}')
+        return response
+
+    def shutdown(self) -> None:
+        """Stop the simulation thread and close the bus."""
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        self.bus.shutdown()
 
 
 def main(args: list[str] | None = None) -> None:
     """Entry point of ``ros2 run ted_array_driver sim``."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = SimNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run(SimNode, args, fatal=(ConfigError, can.CanError, OSError))

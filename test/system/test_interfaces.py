@@ -10,7 +10,6 @@ import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from support import REPO, Proc
-
 from ted_array_msgs.action import RunExcitation, SetTendons
 from ted_array_msgs.msg import (
     ArrayState,

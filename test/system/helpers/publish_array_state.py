@@ -8,7 +8,6 @@ import rclpy
 from array_state_sample import sample_array_state
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-
 from ted_array_msgs.msg import ArrayState
 
 

@@ -1,0 +1,45 @@
+"""Opening the python-can bus, the one way the driver, the sim and the tools do it.
+
+Any python-can interface works: ``socketcan`` on ``can0`` on the robot, ``virtual`` for both
+nodes in one process, ``udp_multicast`` across processes inside a private network namespace
+(this machine has no SocketCAN; see scripts/in_netns.sh).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import can
+
+#: Receive buffer asked for on udp_multicast sockets: a whole cycle's burst of frames from
+#: twelve boards must fit, or the kernel drops what the reader has not taken yet.
+UDP_RECEIVE_BUFFER_BYTES = 4 * 1024 * 1024
+
+
+def open_bus(interface: str, channel: str, fd: bool = False, bitrate: int | None = None,
+             data_bitrate: int | None = None) -> can.BusABC:
+    """Open a python-can bus; raise can.CanError (or ValueError) with python-can's reason."""
+    kwargs: dict[str, Any] = {'interface': interface, 'channel': channel}
+    if fd:
+        kwargs['fd'] = True
+    if interface == 'udp_multicast':
+        kwargs['receive_own_messages'] = False
+    elif interface == 'virtual':
+        kwargs['receive_own_messages'] = False
+    elif bitrate is not None and interface != 'socketcan':
+        # socketcan's bitrate is the kernel's (ip link set can0 type can bitrate ...).
+        kwargs['bitrate'] = bitrate
+        if fd and data_bitrate is not None:
+            kwargs['data_bitrate'] = data_bitrate
+    bus = can.Bus(**kwargs)
+    if interface == 'udp_multicast':
+        _enlarge_receive_buffer(bus)
+    return bus
+
+
+def _enlarge_receive_buffer(bus: can.BusABC) -> None:
+    import socket
+
+    sock = getattr(getattr(bus, '_multicast', None), '_socket', None)
+    if isinstance(sock, socket.socket):
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, UDP_RECEIVE_BUFFER_BYTES)

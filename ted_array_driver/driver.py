@@ -1,0 +1,493 @@
+"""The driver's control cycle, without ROS: board frames in, duty commands and state out.
+
+One :class:`ArrayDriver` owns the codec, the report assembler, the estimators (seed eq. 5
+and eq. 23), the segment planner, the controller and the safety gate, and runs them once
+per estimation cycle. The cycle is paced by the boards' data: it runs when every board that
+is not stale has delivered its report of the cycle (or when a board's next report arrives
+first, or a deadline passes), so it runs unchanged against real boards and against a
+simulator running faster than real time. The node (ted_array_driver/node.py) feeds it
+frames and wall-clock times, sends what it returns and converts the state to messages.
+
+Arrays have the array shape (axes, segments_per_axis); per-axis arrays shape (axes,).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import IntEnum, IntFlag
+
+import numpy as np
+import numpy.typing as npt
+from can import Message
+
+from ted_array_driver.config import DriverConfig
+from ted_array_driver.control import TemperatureController
+from ted_array_driver.errors import ConfigError, ProtocolError
+from ted_array_driver.estimation import (
+    Decimator,
+    DynamicEstimator,
+    EstimatorParams,
+    SegmentStatus,
+    static_estimate,
+)
+from ted_array_driver.geometry import SAMPLE_RATE_HZ, SEGMENTS_PER_AXIS, ArrayShape
+from ted_array_driver.protocol import (
+    BoardFlag,
+    BoardReport,
+    BoardStatus,
+    Codec,
+    DriveFrame,
+    Profile,
+    ReportAssembler,
+    SeebeckFrame,
+    bus_load,
+)
+from ted_array_driver.safety import implausible, limit_duty
+from ted_array_driver.segments import Phase, SegmentPlanner
+
+FloatArray = npt.NDArray[np.float64]
+BoolArray = npt.NDArray[np.bool_]
+
+#: A segment whose Seebeck reading repeats bit for bit this many reports is stuck: with
+#: the ADC noise of a real channel (several LSB per report) that never happens otherwise.
+STUCK_REPORTS = 25
+#: The heat-exchanger temperature is held this long when its board's reading is missing
+#: (the plate's time constant is tens of seconds), s.
+HEAT_EXCHANGER_HOLD_S = 2.0
+#: A reference temperature older than this cannot be used for feedback, s.
+REFERENCE_MAX_AGE_S = 0.25
+#: Re-arm (enable + clear faults) a board that reports disabled or tripped at most this often.
+REARM_INTERVAL_S = 0.2
+#: BOARD_CONTROL is repeated at this interval even without a change (docs/protocol.md), s.
+CONTROL_INTERVAL_S = 1.0
+#: The host heartbeat period, s (docs/protocol.md).
+HEARTBEAT_INTERVAL_S = 0.02
+#: Configurations that load the bus more than this are refused.
+MAX_BUS_LOAD = 0.9
+
+
+def _mask_table() -> npt.NDArray[np.uint8]:
+    # [mask byte, kind] -> per-TED fault bits, so a status decodes with three lookups.
+    bits = (np.arange(256)[:, None] >> np.arange(SEGMENTS_PER_AXIS)) & 1
+    kinds = np.array([SegmentFault.SATURATED, SegmentFault.OPEN, SegmentFault.OVER_CURRENT])
+    table: npt.NDArray[np.uint8] = (bits[:, None, :] * kinds[None, :, None]).astype(np.uint8)
+    return table
+
+
+class BoardState(IntEnum):
+    """Per-axis board status; the values are ArrayState's BOARD_* constants."""
+
+    OK = 0
+    STALE = 1
+    FAULT = 2
+    DISABLED = 3
+
+
+class SegmentFault(IntFlag):
+    """Per-segment fault bits; the values are ArrayState's SEGMENT_FAULT_* constants."""
+
+    NONE = 0
+    INVALID_SAMPLE = 1
+    SATURATED = 2
+    OPEN = 4
+    OVER_CURRENT = 8
+    IMPLAUSIBLE = 16
+    OVER_TEMPERATURE = 32
+    STALE = 64
+    STUCK = 128
+
+
+_FAULT_OF_MASK = _mask_table()
+
+
+@dataclass
+class Counters:
+    """Bus and cycle counters for /diagnostics; per-board arrays have shape (axes,)."""
+
+    frames: int = 0
+    decode_errors: int = 0
+    foreign_frames: int = 0
+    last_decode_error: str = ''
+    cycles: int = 0
+    late_cycles: int = 0
+    reports: npt.NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
+    stale_events: npt.NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
+
+
+@dataclass(frozen=True, eq=False)
+class CycleState:
+    """Everything one control cycle knows, for ArrayState, BoardReadings and the action.
+
+    time_s: receive time of the cycle's readings. Per segment: temperature_c (dynamic
+    estimate), static_temperature_c, setpoint_c, seebeck_v, current_a, duty (sent), applied
+    duty (as the boards report it), joule_a2, valid (reading usable), phase, segment_fault.
+    Per axis: goal, hot_segments, board_status, reached, reachable.
+    """
+
+    cycle: int
+    time_s: float
+    enabled: bool
+    feedback: str
+    rate_hz: float
+    heat_exchanger_c: float
+    temperature_c: FloatArray
+    static_temperature_c: FloatArray
+    setpoint_c: FloatArray
+    seebeck_v: FloatArray
+    current_a: FloatArray
+    duty: FloatArray
+    applied_duty: FloatArray
+    joule_a2: FloatArray
+    valid: BoolArray
+    phase: npt.NDArray[np.uint8]
+    segment_fault: npt.NDArray[np.uint8]
+    goal: npt.NDArray[np.int64]
+    hot_segments: npt.NDArray[np.int64]
+    board_status: npt.NDArray[np.uint8]
+    reached: BoolArray
+    reachable: BoolArray
+
+
+@dataclass(frozen=True, eq=False)
+class CycleResult:
+    """What the node does after a cycle: send ``commands``, publish ``state``."""
+
+    commands: list[Message]
+    state: CycleState
+
+
+class ArrayDriver:
+    """Estimation and control of the whole array, one cycle per estimation period."""
+
+    def __init__(self, config: DriverConfig, params: EstimatorParams, now_s: float) -> None:
+        self.config = config
+        self.shape = ArrayShape(config.axes, SEGMENTS_PER_AXIS)
+        shape = self.shape.shape
+        if params.shape != shape:
+            raise ConfigError(f'calibration shape {params.shape} does not match the array '
+                              f'{shape}')
+        rate = config.estimation_rate_hz
+        self.profile = Profile.FD if config.can.fd else Profile.CLASSIC
+        # Classic CAN: the boards average down to the estimation rate. CAN FD: they report
+        # every 200 Hz sample and the host decimates (seed sec. 2.1: 200 -> 50 Hz).
+        if self.profile is Profile.FD:
+            self.report_divider = 1
+        else:
+            self.report_divider = int(round(SAMPLE_RATE_HZ / rate))
+        report_rate_hz = SAMPLE_RATE_HZ / self.report_divider
+        self.host_factor = int(round(report_rate_hz / rate))
+        load = bus_load(boards=config.axes, report_rate_hz=report_rate_hz,
+                        profile=self.profile, nominal_bitrate=config.can.bitrate,
+                        data_bitrate=config.can.data_bitrate)
+        self.bus_load = load.fraction
+        if load.fraction > MAX_BUS_LOAD:
+            raise ConfigError(
+                f'{config.axes} boards reporting at {report_rate_hz:g} Hz need '
+                f'{100 * load.fraction:.0f}% of the {self.profile.value} bus: use CAN FD or a '
+                'lower estimation_rate_hz')
+        if not math.isclose(params.rate_hz, rate):
+            params = params.at_rate(rate)
+        self.report_period_s = 1.0 / report_rate_hz
+        self.codec = Codec(config.axes, self.profile)
+        self.assembler = ReportAssembler(config.axes, self.report_period_s)
+        self.decimator = Decimator(self.host_factor, self.shape) if self.host_factor > 1 else None
+        self.estimator = DynamicEstimator(params, config.max_hold_s)
+        self.params = params
+        self.planner = SegmentPlanner(shape, config.segments)
+        self.controller = TemperatureController(shape, config.control)
+        self.enabled = config.start_enabled
+        self.counters = Counters(reports=np.zeros(config.axes, np.int64),
+                                 stale_events=np.zeros(config.axes, np.int64))
+        axes = config.axes
+        self.last_seen_s = np.full(axes, -math.inf)
+        self.stale = np.ones(axes, dtype=bool)
+        self.last_status: list[BoardStatus | None] = [None] * axes
+        self._cycle = 0
+        self._override_c = self.shape.full(math.nan)
+        self._reference_c = self.shape.full(math.nan)
+        self._reference_s = -math.inf
+        self._hx_c = math.nan
+        self._hx_s = -math.inf
+        # The sub-cycle being assembled: one report per board.
+        self._have = np.zeros(axes, dtype=bool)
+        self._sub_started_s = math.inf
+        self._sub_time_s = now_s
+        self._seebeck = self.shape.full(math.nan)
+        self._current = self.shape.full(math.nan)
+        self._duty_applied = self.shape.full(math.nan)
+        self._report_valid = np.zeros(shape, dtype=bool)
+        self._channel_fault = np.zeros(shape, dtype=np.uint8)
+        self._prev_seebeck = self.shape.full(math.nan)
+        self._same_count = np.zeros(shape, dtype=np.int64)
+        self._ready: list[tuple[float, FloatArray, FloatArray, FloatArray, BoolArray,
+                                FloatArray]] = []
+        self._rearm_s = np.full(axes, -math.inf)
+        self._control_s = -math.inf
+        self._heartbeat_counter = 0
+
+    # -- configuration and commands from ROS -------------------------------------------------
+
+    def set_config(self, config: DriverConfig) -> None:
+        """Swap in a new run-time configuration (read-only parts must not change)."""
+        old = self.config
+        fixed = ('can', 'axes', 'estimation_rate_hz', 'calibration_file', 'start_enabled',
+                 'frame_id')
+        changed = [name for name in fixed if getattr(config, name) != getattr(old, name)]
+        if changed:
+            raise ConfigError(f'read-only parameter(s) cannot change at run time: '
+                              f'{", ".join(changed)}')
+        self.config = config
+        self.planner.set_params(config.segments)
+        self.controller.set_params(config.control)
+
+    def set_goals(self, axes: npt.ArrayLike, hot_segments: npt.ArrayLike) -> None:
+        """Set per-axis goals, or raise ValueError with the reason (nothing changes then)."""
+        axis = np.asarray(axes)
+        count = np.asarray(hot_segments)
+        if axis.ndim != 1 or count.ndim != 1 or axis.shape != count.shape:
+            raise ValueError(f'axis and hot_segments must have equal lengths, got '
+                             f'{axis.size} and {count.size}')
+        if axis.size and not (np.issubdtype(axis.dtype, np.integer)
+                              and np.issubdtype(count.dtype, np.integer)):
+            raise ValueError('axis and hot_segments must be integers')
+        bad = axis[(axis < 0) | (axis >= self.config.axes)]
+        if bad.size:
+            raise ValueError(f'axis {int(bad[0])} out of range 0..{self.config.axes - 1}')
+        over = count[(count < 0) | (count > SEGMENTS_PER_AXIS)]
+        if over.size:
+            raise ValueError(f'hot_segments {int(over[0])} out of range 0..{SEGMENTS_PER_AXIS}')
+        if np.unique(axis).size != axis.size:
+            raise ValueError('an axis appears twice')
+        self.planner.set_goals(axis.astype(np.int64), count.astype(np.int64))
+
+    def set_override(self, setpoint_c: npt.ArrayLike) -> None:
+        """Set manual setpoints (NaN = not overridden), or raise ValueError with the reason."""
+        values = np.asarray(setpoint_c, dtype=np.float64)
+        if values.shape != self.shape.shape:
+            raise ValueError(f'setpoint override needs {self.shape.size} values '
+                             f'({self.shape.axes} x {self.shape.segments_per_axis})')
+        finite = values[~np.isnan(values)]
+        lo, hi = self.config.safety.min_temp_c, self.config.safety.max_temp_c
+        if finite.size and (not np.isfinite(finite).all() or finite.min() < lo
+                            or finite.max() > hi):
+            raise ValueError(f'override setpoints must be NaN or within {lo:g}..{hi:g} degC')
+        self._override_c = values.copy()
+
+    def set_reference(self, temp_c: npt.ArrayLike, now_s: float) -> None:
+        """Store reference thermocouple temperatures (feedback 'reference'), or ValueError."""
+        values = np.asarray(temp_c, dtype=np.float64)
+        if values.shape != self.shape.shape:
+            raise ValueError(f'reference needs {self.shape.size} values')
+        self._reference_c = values.copy()
+        self._reference_s = now_s
+
+    def set_enabled(self, enabled: bool) -> list[Message]:
+        """Enable or disable the outputs; return the frames that make it so at once."""
+        self.enabled = enabled
+        self.controller.reset()
+        self._control_s = -math.inf
+        frames = [self.heartbeat()]
+        if not enabled:
+            frames += self.codec.encode_duty_commands(np.zeros(self.shape.shape))
+        return frames + self.board_controls(clear_faults=enabled)
+
+    # -- periodic frames ----------------------------------------------------------------------
+
+    def heartbeat(self) -> Message:
+        """Return the next HOST_HEARTBEAT frame (send every HEARTBEAT_INTERVAL_S)."""
+        self._heartbeat_counter = (self._heartbeat_counter + 1) % 256
+        return self.codec.encode_heartbeat(self._heartbeat_counter, self.enabled)
+
+    def board_controls(self, clear_faults: bool = False) -> list[Message]:
+        """BOARD_CONTROL for every board: the host's enable and the report divider."""
+        return [self.codec.encode_board_control(a, self.enabled, clear_faults,
+                                                self.report_divider)
+                for a in range(self.config.axes)]
+
+    def zero_commands(self) -> list[Message]:
+        """Duty commands of zero for every board (shutdown, disable)."""
+        return self.codec.encode_duty_commands(np.zeros(self.shape.shape))
+
+    def housekeeping(self, now_s: float) -> list[Message]:
+        """Frames due at ``now_s`` besides the cycle's commands: control repeats, re-arming."""
+        frames: list[Message] = []
+        if now_s - self._control_s >= CONTROL_INTERVAL_S:
+            self._control_s = now_s
+            frames += self.board_controls(clear_faults=False)
+        if self.enabled:
+            for a, status in enumerate(self.last_status):
+                if (status is None or self.stale[a]
+                        or not status.flags & (BoardFlag.DISABLED | BoardFlag.WATCHDOG_TRIPPED)
+                        or now_s - self._rearm_s[a] < REARM_INTERVAL_S):
+                    continue
+                self._rearm_s[a] = now_s
+                frames.append(self.codec.encode_board_control(
+                    a, True, True, self.report_divider))
+        return frames
+
+    # -- frames in, cycles out ----------------------------------------------------------------
+
+    def receive(self, msg: Message, now_s: float) -> None:
+        """Take one frame from the bus; malformed and foreign frames are counted, not fatal."""
+        self.counters.frames += 1
+        try:
+            frame = self.codec.decode(msg)
+        except ProtocolError as exc:
+            self.counters.decode_errors += 1
+            self.counters.last_decode_error = str(exc)
+            return
+        if isinstance(frame, BoardReport):
+            report = self.assembler.feed(frame, now_s)
+        elif isinstance(frame, (BoardStatus, SeebeckFrame, DriveFrame)):
+            report = self.assembler.feed(frame, now_s)
+        else:
+            self.counters.foreign_frames += 1   # another host's frame on our bus
+            return
+        if report is not None:
+            self._on_report(report, now_s)
+
+    def _on_report(self, report: BoardReport, now_s: float) -> None:
+        a = report.axis
+        if self._have[a]:
+            # This board's next report came before the cycle was complete: close it.
+            self._close_subcycle()
+        self.counters.reports[a] += 1
+        self.last_seen_s[a] = now_s
+        if self.stale[a]:
+            self.stale[a] = False
+        self.last_status[a] = report.status
+        status = report.status
+        if a == self.config.heat_exchanger_board and math.isfinite(status.heat_exchanger_c):
+            self._hx_c = status.heat_exchanger_c
+            self._hx_s = now_s
+        self._seebeck[a] = report.seebeck_v
+        self._current[a] = report.current_a
+        self._duty_applied[a] = report.duty
+        self._channel_fault[a] = (
+            _FAULT_OF_MASK[status.saturated_mask, 0] | _FAULT_OF_MASK[status.open_mask, 1]
+            | _FAULT_OF_MASK[status.overcurrent_mask, 2])
+        faults = self._channel_fault[a]
+        self._report_valid[a] = np.isfinite(self._seebeck[a]) & (faults == 0)
+        if not self._have.any():
+            self._sub_started_s = now_s
+        self._have[a] = True
+        self._sub_time_s = now_s
+        if np.all(self._have | self.stale):
+            self._close_subcycle()
+
+    def _close_subcycle(self) -> None:
+        if not self._have.any():
+            return
+        missing = ~self._have
+        for arr in (self._seebeck, self._current, self._duty_applied):
+            arr[missing] = math.nan
+        self._report_valid[missing] = False
+        self._channel_fault[missing] = 0
+        # Stuck channels: the same Seebeck reading, bit for bit, report after report.
+        same = self._have[:, None] & (self._seebeck == self._prev_seebeck)
+        self._same_count = np.where(same, self._same_count + 1, 0)
+        np.copyto(self._prev_seebeck, self._seebeck, where=self._have[:, None])
+        valid = self._report_valid.copy()
+        if self.decimator is None:
+            with np.errstate(invalid='ignore'):
+                joule = self._current * self._current * np.abs(self._duty_applied)
+            self._ready.append((self._sub_time_s, self._seebeck.copy(), joule,
+                                self._duty_applied.copy(), valid, self._current.copy()))
+        else:
+            window = self.decimator.push(self._seebeck, self._current, self._duty_applied,
+                                         valid)
+            if window is not None:
+                with np.errstate(invalid='ignore', divide='ignore'):
+                    current = np.sqrt(window.joule_a2 / np.abs(window.duty))
+                self._ready.append((self._sub_time_s, window.seebeck_v, window.joule_a2,
+                                    window.duty, window.valid, np.nan_to_num(current)))
+        self._have[:] = False
+        self._sub_started_s = math.inf
+
+    def poll(self, now_s: float) -> list[CycleResult]:
+        """Run the cycles whose readings are in; call after receiving and periodically."""
+        newly_stale = ~self.stale & (now_s - self.last_seen_s > self.config.board_timeout_s)
+        if newly_stale.any():
+            self.stale |= newly_stale
+            self.counters.stale_events += newly_stale
+        if self._have.any() and (
+                np.all(self._have | self.stale)
+                or now_s - self._sub_started_s > 0.5 * self.report_period_s):
+            self.counters.late_cycles += int(not np.all(self._have | self.stale))
+            self._close_subcycle()
+        results = [self._run_cycle(*ready) for ready in self._ready]
+        self._ready.clear()
+        return results
+
+    # -- the cycle ----------------------------------------------------------------------------
+
+    def _heat_exchanger(self, now_s: float) -> float:
+        if now_s - self._hx_s > HEAT_EXCHANGER_HOLD_S:
+            return math.nan
+        return self._hx_c
+
+    def _run_cycle(self, time_s: float, seebeck: FloatArray, joule: FloatArray,
+                   applied: FloatArray, valid: BoolArray, current: FloatArray) -> CycleResult:
+        cfg = self.config
+        self._cycle += 1
+        self.counters.cycles += 1
+        dt_s = 1.0 / cfg.estimation_rate_hz
+        hx_c = self._heat_exchanger(time_s)
+        stuck = self._same_count >= STUCK_REPORTS
+        estimate = self.estimator.step(hx_c, joule, seebeck, valid & ~stuck)
+        dynamic_c = estimate.temp_c.copy()
+        static_c = static_estimate(hx_c, joule, seebeck, self.params)
+        static_c[~valid | stuck] = math.nan
+
+        fault = self._channel_fault.copy()
+        fault[~valid & (fault == 0)] |= np.uint8(SegmentFault.INVALID_SAMPLE)
+        fault[estimate.status == SegmentStatus.INVALID] |= np.uint8(SegmentFault.INVALID_SAMPLE)
+        fault[stuck] |= np.uint8(SegmentFault.STUCK)
+        fault[implausible(dynamic_c) | implausible(static_c)] |= np.uint8(SegmentFault.IMPLAUSIBLE)
+        fault[self.stale] |= np.uint8(SegmentFault.STALE)
+
+        board = self._board_states()
+        axis_ok = board == BoardState.OK
+        if cfg.feedback == 'dynamic':
+            feedback_c = dynamic_c
+        elif cfg.feedback == 'static':
+            feedback_c = static_c
+        elif time_s - self._reference_s <= REFERENCE_MAX_AGE_S:
+            feedback_c = self._reference_c
+        else:
+            feedback_c = self.shape.full(math.nan)
+        # Observable segments have their phases tracked; active ones are also driven.
+        observable = (fault == 0) & np.isfinite(feedback_c) & np.isfinite(dynamic_c)
+        active = observable & axis_ok[:, None]
+        plan = self.planner.update(feedback_c, observable)
+        setpoint = np.where(np.isnan(self._override_c), plan.setpoint_c, self._override_c)
+        setpoint[~observable] = math.nan
+        duty = self.controller.update(setpoint, feedback_c, active & self.enabled, dt_s)
+        temps = (dynamic_c, static_c) if cfg.feedback != 'reference' else (
+            dynamic_c, static_c, feedback_c)
+        duty, refused = limit_duty(duty, temps, active, axis_ok, self.enabled, cfg.safety)
+        fault[refused] |= np.uint8(SegmentFault.OVER_TEMPERATURE)
+        commands = self.codec.encode_duty_commands(duty)
+        phase = plan.phase.copy()
+        phase[fault != 0] = Phase.FAULT
+        state = CycleState(
+            cycle=self._cycle, time_s=time_s, enabled=self.enabled, feedback=cfg.feedback,
+            rate_hz=cfg.estimation_rate_hz, heat_exchanger_c=hx_c, temperature_c=dynamic_c,
+            static_temperature_c=static_c, setpoint_c=setpoint, seebeck_v=seebeck,
+            current_a=current, duty=duty, applied_duty=applied, joule_a2=joule, valid=valid,
+            phase=phase, segment_fault=fault, goal=self.planner.goal.copy(),
+            hot_segments=plan.hot_segments, board_status=board.astype(np.uint8),
+            reached=plan.reached, reachable=plan.reachable)
+        return CycleResult(commands, state)
+
+    def _board_states(self) -> npt.NDArray[np.int64]:
+        states = np.full(self.config.axes, BoardState.OK, dtype=np.int64)
+        for a, status in enumerate(self.last_status):
+            if self.stale[a] or status is None:
+                states[a] = BoardState.STALE
+            elif status.flags & BoardFlag.WATCHDOG_TRIPPED:
+                states[a] = BoardState.FAULT
+            elif status.flags & BoardFlag.DISABLED or not self.enabled:
+                states[a] = BoardState.DISABLED
+        return states

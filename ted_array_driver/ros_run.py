@@ -1,0 +1,42 @@
+"""Run a node until SIGINT/SIGTERM, the Jazzy way, for every executable of the package."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.node import Node
+
+
+def run(factory: Callable[[], Node], args: list[str] | None = None,
+        fatal: tuple[type[BaseException], ...] = ()) -> None:
+    """Create the node, spin it until shutdown, then ``node.shutdown()`` and destroy it.
+
+    ``fatal`` exceptions raised while creating the node (bad parameters, a missing
+    calibration, a bus that cannot be opened) are logged in one line and exit with code 2,
+    without a traceback.
+    """
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = factory()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except _rclpy.RCLError:
+        # rclpy's signal handler can shut the context down while the executor builds its
+        # wait set (ros2/rclpy#1166): that is a shutdown, not an error.
+        if rclpy.ok():
+            raise
+    except fatal as exc:
+        rclpy.logging.get_logger('ted_array_driver').fatal(str(exc))
+        raise SystemExit(2) from None
+    finally:
+        if node is not None:
+            shutdown = getattr(node, 'shutdown', None)
+            if callable(shutdown):
+                shutdown()
+            node.destroy_node()
+        rclpy.try_shutdown()
