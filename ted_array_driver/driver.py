@@ -405,6 +405,11 @@ class ArrayDriver:
         self._have[:] = False
         self._sub_started_s = math.inf
 
+    @property
+    def ready(self) -> bool:
+        """Whether a cycle's readings are complete and :meth:`poll` would run it."""
+        return bool(self._ready)
+
     def poll(self, now_s: float) -> list[CycleResult]:
         """Run the cycles whose readings are in; call after receiving and periodically."""
         newly_stale = ~self.stale & (now_s - self.last_seen_s > self.config.board_timeout_s)

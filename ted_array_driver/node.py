@@ -1,9 +1,15 @@
 """The driver node: the ROS 2 shell around :class:`ted_array_driver.driver.ArrayDriver`.
 
-`ros2 run ted_array_driver driver`. Frames from the bus arrive on python-can's Notifier
-thread and are queued; a guard condition wakes the executor, which drains the queue into
-the core, so all state changes happen on the executor's thread. Each completed cycle's
-commands go out at once, then its state is published.
+`ros2 run ted_array_driver driver`. Two threads:
+
+* the control thread owns the bus: it receives every frame, feeds the core, and sends a
+  cycle's duty commands the moment its last report is in (plus the heartbeat every 20 ms);
+  nothing else runs on it, so the latency from readings to commands is not at the mercy of
+  the executor (an rclpy executor wake-up alone costs more than a whole cycle);
+* the executor thread publishes each cycle's state (handed over through a queue and a
+  guard condition) and serves topics, services, the action and parameters.
+
+Both reach the core only under one lock; the core itself is single-threaded code.
 """
 
 from __future__ import annotations
@@ -11,6 +17,7 @@ from __future__ import annotations
 import array
 import collections
 import math
+import sys
 import threading
 import time
 from typing import Any
@@ -38,13 +45,11 @@ from ted_array_driver.driver import (
     HEARTBEAT_INTERVAL_S,
     ArrayDriver,
     BoardState,
-    CycleResult,
     CycleState,
 )
 from ted_array_driver.errors import CalibrationError, ConfigError
 from ted_array_driver.estimation import EstimatorParams
 from ted_array_driver.geometry import SEGMENTS_PER_AXIS, ArrayShape
-from ted_array_driver.protocol import ReportPart
 from ted_array_driver.ros_params import declare_from_specs
 from ted_array_driver.ros_run import run
 
@@ -52,10 +57,10 @@ from ted_array_driver.ros_run import run
 REOPEN_AFTER_FAILURES = 20
 #: Cycle latencies kept for the statistics in /diagnostics.
 LATENCY_WINDOW = 2000
-#: Frame index (id & 0xF) of the last frame of a board report: DRIVE_C, REPORT_FD.
-_LAST_REPORT_FRAMES = (int(ReportPart.DRIVE_C), int(ReportPart.REPORT_FD))
-#: Housekeeping period: heartbeat, stale detection, late cycles, s.
+#: Housekeeping period of the control thread: heartbeat, stale detection, late cycles, s.
 TIMER_PERIOD_S = HEARTBEAT_INTERVAL_S
+#: GIL switch interval of the driver process, s (Python's default is 5 ms).
+GIL_SWITCH_INTERVAL_S = 0.0005
 
 
 def _f32(values: npt.ArrayLike) -> array.array[float]:
@@ -76,19 +81,19 @@ class DriverNode(Node):
         cfg = self.config
         self.core = ArrayDriver(cfg, self._load_calibration(), time.monotonic())
         self.shape = self.core.shape
-        self._inbox: collections.deque[tuple[float, can.Message]] = collections.deque()
-        self._wake_pending = threading.Event()
-        self._wake = self.create_guard_condition(self._drain)
-        self._bus_lock = threading.Lock()
+        self._lock = threading.Lock()            # guards self.core
+        self._bus_lock = threading.Lock()        # serialises sends from both threads
+        self._outbox: collections.deque[CycleState] = collections.deque()
+        self._publish_wake = self.create_guard_condition(self._publish_pending)
+        self._stop = threading.Event()
         self.send_errors = 0
+        self.receive_errors = 0
         self.reopens = 0
         self._consecutive_failures = 0
         self._latencies_ms: collections.deque[float] = collections.deque(maxlen=LATENCY_WINDOW)
-        self._last_arrival_s = 0.0
         self._cycle_waiters: list[Future] = []
         self._goal_owner: dict[int, ServerGoalHandle] = {}
         self.bus: can.BusABC | None = None
-        self.notifier: can.Notifier | None = None
         self._open_bus()
 
         self.state_pub = self.create_publisher(ArrayState, 'state', 10)
@@ -98,16 +103,23 @@ class DriverNode(Node):
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(TendonGoals, 'tendon_goals', self._on_goals, 10)
         self.create_subscription(SegmentTemperatures, 'setpoint_override', self._on_override, 10)
-        self.create_subscription(SegmentTemperatures, 'reference_temperature',
-                                 self._on_reference, 10)
+        self._reference_sub: Any = None
+        self._follow_feedback_mode()
         self.create_service(SetBool, 'enable', self._on_enable)
         self._action = ActionServer(
             self, SetTendons, 'set_tendons', execute_callback=self._execute_set_tendons,
             goal_callback=self._on_goal_request, cancel_callback=lambda _: CancelResponse.ACCEPT)
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.create_timer(TIMER_PERIOD_S, self._on_timer)
         self.create_timer(1.0, self._publish_diagnostics)
-        self._send(self.core.set_enabled(cfg.start_enabled))
+        with self._lock:
+            frames = self.core.set_enabled(cfg.start_enabled)
+        self._send(frames)
+        # A thread waiting for the GIL gets it after at most this long (default 5 ms): the
+        # control thread must not wait behind a message being built on the executor's.
+        sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
+        self._thread = threading.Thread(target=self._control_loop, name='control',
+                                        daemon=True)
+        self._thread.start()
         if not cfg.calibration_file:
             self.get_logger().warn(
                 "no calibration_file: using the seed's b_ss = 98.4 degC/V and d_ss = 7.37 "
@@ -135,9 +147,9 @@ class DriverNode(Node):
         can_cfg = self.config.can
         self.bus = open_bus(can_cfg.interface, can_cfg.channel, can_cfg.fd, can_cfg.bitrate,
                             can_cfg.data_bitrate)
-        self.notifier = can.Notifier(self.bus, [self._on_frame], timeout=0.1)
 
     def _reopen_bus(self) -> None:
+        """Close and open the bus again (control thread only), e.g. after bus-off."""
         self.get_logger().error('CAN bus keeps failing: closing and opening it again')
         self.reopens += 1
         with self._bus_lock:
@@ -146,52 +158,61 @@ class DriverNode(Node):
                 self._open_bus()
             except (can.CanError, OSError, ValueError) as exc:
                 self.get_logger().error(f'cannot reopen the CAN bus: {exc}')
-        self.core.assembler.reset()
+        with self._lock:
+            self.core.assembler.reset()
 
     def _close_bus(self) -> None:
-        if self.notifier is not None:
-            self.notifier.stop(timeout=1.0)
-            self.notifier = None
         if self.bus is not None:
             self.bus.shutdown()
             self.bus = None
 
-    # -- frames in (Notifier thread) ------------------------------------------------------------
+    # -- the control thread ---------------------------------------------------------------------
 
-    def _on_frame(self, msg: can.Message) -> None:
-        inbox = self._inbox
-        inbox.append((time.monotonic(), msg))
-        # Wake the executor when a board's report is complete (its last frame arrived), not
-        # on every frame: each executor wake-up costs more than decoding a whole cycle. The
-        # timer drains whatever else is queued (foreign frames, reports missing a frame).
-        if (msg.arbitration_id & 0xF in _LAST_REPORT_FRAMES or len(inbox) > 256) and (
-                not self._wake_pending.is_set()):
-            self._wake_pending.set()
-            self._wake.trigger()
-
-    # -- executor thread --------------------------------------------------------------------------
-
-    def _drain(self) -> None:
-        self._wake_pending.clear()
-        inbox = self._inbox
+    def _control_loop(self) -> None:
         core = self.core
-        while inbox:
-            arrival_s, msg = inbox.popleft()
-            core.receive(msg, arrival_s)
-            self._last_arrival_s = arrival_s
-        self._run_cycles(time.monotonic())
+        next_tick = time.monotonic()
+        while not self._stop.is_set():
+            bus = self.bus
+            if bus is None or self._consecutive_failures >= REOPEN_AFTER_FAILURES:
+                self._consecutive_failures = 0
+                self._reopen_bus()
+                if self.bus is None:
+                    self._stop.wait(0.5)
+                continue
+            try:
+                msg = bus.recv(timeout=max(0.0, next_tick - time.monotonic()))
+            except (can.CanError, OSError, ValueError) as exc:
+                self.receive_errors += 1
+                self.get_logger().warn(f'CAN receive failed: {exc}', throttle_duration_sec=1.0)
+                self._consecutive_failures += 1
+                self._stop.wait(0.01)
+                continue
+            now = time.monotonic()
+            frames: list[can.Message] = []
+            with self._lock:
+                if msg is not None:
+                    core.receive(msg, now)
+                if now >= next_tick:
+                    next_tick = max(next_tick + TIMER_PERIOD_S, now)
+                    frames = [core.heartbeat()] + core.housekeeping(now)
+                    results = core.poll(now)
+                elif core.ready:
+                    results = core.poll(now)
+                else:
+                    results = []
+            for result in results:
+                self._send(result.commands)
+                self._latencies_ms.append(1e3 * (time.monotonic() - now))
+                self._outbox.append(result.state)
+            if results:
+                self._publish_wake.trigger()
+            self._send(frames)
 
-    def _on_timer(self) -> None:
-        self._drain()
-        now = time.monotonic()
-        self._send([self.core.heartbeat()] + self.core.housekeeping(now))
-        self._run_cycles(now)
+    # -- the executor thread ----------------------------------------------------------------------
 
-    def _run_cycles(self, now_s: float) -> None:
-        for result in self.core.poll(now_s):
-            self._send(result.commands)
-            self._latencies_ms.append(1e3 * (time.monotonic() - self._last_arrival_s))
-            self._publish(result)
+    def _publish_pending(self) -> None:
+        while self._outbox:
+            self._publish(self._outbox.popleft())
 
     def _send(self, frames: list[can.Message]) -> None:
         if not frames:
@@ -220,8 +241,7 @@ class DriverNode(Node):
 
     # -- publishing -------------------------------------------------------------------------------
 
-    def _publish(self, result: CycleResult) -> None:
-        s = result.state
+    def _publish(self, s: CycleState) -> None:
         stamp = self.get_clock().now().to_msg()
         frame_id = self.config.frame_id
         shape = self.shape
@@ -284,6 +304,10 @@ class DriverNode(Node):
         return float(np.percentile(values, 50)), float(np.percentile(values, 99))
 
     def _publish_diagnostics(self) -> None:
+        with self._lock:
+            self._publish_diagnostics_locked()
+
+    def _publish_diagnostics_locked(self) -> None:
         core = self.core
         counts = core.assembler.counts()
         now = time.monotonic()
@@ -334,24 +358,28 @@ class DriverNode(Node):
 
     def _on_goals(self, msg: TendonGoals) -> None:
         try:
-            self.core.set_goals(np.frombuffer(bytes(msg.axis), np.uint8).astype(np.int64),
-                                np.frombuffer(bytes(msg.hot_segments), np.uint8).astype(np.int64))
+            with self._lock:
+                self.core.set_goals(
+                    np.frombuffer(bytes(msg.axis), np.uint8).astype(np.int64),
+                    np.frombuffer(bytes(msg.hot_segments), np.uint8).astype(np.int64))
         except ValueError as exc:
             self.get_logger().warn(f'tendon_goals rejected: {exc}')
 
     def _on_override(self, msg: SegmentTemperatures) -> None:
         try:
             self._check_shape(msg)
-            self.core.set_override(np.asarray(msg.temperature_c, dtype=np.float64).reshape(
-                self.shape.shape))
+            values = np.asarray(msg.temperature_c, dtype=np.float64).reshape(self.shape.shape)
+            with self._lock:
+                self.core.set_override(values)
         except ValueError as exc:
             self.get_logger().warn(f'setpoint_override rejected: {exc}')
 
     def _on_reference(self, msg: SegmentTemperatures) -> None:
         try:
             self._check_shape(msg)
-            self.core.set_reference(np.asarray(msg.temperature_c, dtype=np.float64).reshape(
-                self.shape.shape), time.monotonic())
+            values = np.asarray(msg.temperature_c, dtype=np.float64).reshape(self.shape.shape)
+            with self._lock:
+                self.core.set_reference(values, time.monotonic())
         except ValueError as exc:
             self.get_logger().warn(f'reference_temperature rejected: {exc}',
                                    throttle_duration_sec=5.0)
@@ -366,7 +394,9 @@ class DriverNode(Node):
 
     def _on_enable(self, request: SetBool.Request, response: SetBool.Response
                    ) -> SetBool.Response:
-        self._send(self.core.set_enabled(bool(request.data)))
+        with self._lock:
+            frames = self.core.set_enabled(bool(request.data))
+        self._send(frames)
         response.success = True
         response.message = 'outputs enabled' if request.data else 'outputs disabled'
         self.get_logger().info(response.message)
@@ -375,11 +405,24 @@ class DriverNode(Node):
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         try:
             config = self.config.with_changes(**{p.name: p.value for p in params})
-            self.core.set_config(config)
+            with self._lock:
+                self.core.set_config(config)
         except ConfigError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         self.config = config
+        self._follow_feedback_mode()
         return SetParametersResult(successful=True)
+
+    def _follow_feedback_mode(self) -> None:
+        # The reference thermocouples are only listened to when they are the feedback (the
+        # seed's comparison experiment): 96 floats at 50 Hz are not free.
+        wanted = self.config.feedback == 'reference'
+        if wanted and self._reference_sub is None:
+            self._reference_sub = self.create_subscription(
+                SegmentTemperatures, 'reference_temperature', self._on_reference, 10)
+        elif not wanted and self._reference_sub is not None:
+            self.destroy_subscription(self._reference_sub)
+            self._reference_sub = None
 
     # -- the set_tendons action -------------------------------------------------------------------
 
@@ -423,7 +466,8 @@ class DriverNode(Node):
             if previous is not None and previous.is_active:
                 previous.abort()     # superseded; its execute loop notices and returns
             self._goal_owner[a] = handle
-        self.core.set_goals(axes, counts)
+        with self._lock:
+            self.core.set_goals(axes, counts)
         state: CycleState | None = None
         while True:
             state = await self._next_cycle()
@@ -436,7 +480,8 @@ class DriverNode(Node):
                 result.message = 'superseded by a newer goal on the same axis'
                 return result
             if handle.is_cancel_requested:
-                self.core.set_goals(axes, reached_counts)   # stay where we are
+                with self._lock:
+                    self.core.set_goals(axes, reached_counts)   # stay where we are
                 handle.canceled()
                 result.success = False
                 result.message = 'canceled'
@@ -468,9 +513,14 @@ class DriverNode(Node):
 
     def shutdown(self) -> None:
         """Zero every output, then close the bus (SIGINT, SIGTERM, destruction)."""
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=2.0)
         if self.bus is not None:
-            self.core.enabled = False
-            self._send(self.core.zero_commands() + [self.core.heartbeat()])
+            with self._lock:
+                self.core.enabled = False
+                frames = self.core.zero_commands() + [self.core.heartbeat()]
+            self._send(frames)
         self._close_bus()
 
 
