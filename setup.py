@@ -26,6 +26,7 @@ setup(
         'console_scripts': [
             'driver = ted_array_driver.node:main',
             'sim = ted_array_sim.node:main',
+            'record = ted_array_driver.record:main',
         ],
     },
 )

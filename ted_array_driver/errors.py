@@ -21,3 +21,10 @@ class ConfigError(TedArrayError):
 
 class CalibrationError(TedArrayError):
     """A calibration that cannot be loaded, or data that cannot identify a model."""
+
+
+class BagError(TedArrayError):
+    """A bag that cannot be written or read: missing, not a bag, incomplete, corrupt.
+
+    The message is one line meant for the user; the rosbags error, if any, is chained.
+    """
