@@ -31,6 +31,7 @@ from ted_array_driver.estimation import (
     SegmentStatus,
     static_estimate,
 )
+from ted_array_driver.excitation import ExcitationProgram
 from ted_array_driver.geometry import SAMPLE_RATE_HZ, SEGMENTS_PER_AXIS, ArrayShape
 from ted_array_driver.protocol import (
     BoardFlag,
@@ -122,7 +123,8 @@ class CycleState:
     time_s: receive time of the cycle's readings. Per segment: temperature_c (dynamic
     estimate), static_temperature_c, setpoint_c, seebeck_v, current_a, duty (sent), applied
     duty (as the boards report it), joule_a2, valid (reading usable), phase, segment_fault.
-    Per axis: goal, hot_segments, board_status, reached, reachable.
+    Per axis: goal, hot_segments, board_status, reached, reachable. excitation_step: cycles
+    of the calibration program played so far, -1 when none runs.
     """
 
     cycle: int
@@ -147,6 +149,7 @@ class CycleState:
     board_status: npt.NDArray[np.uint8]
     reached: BoolArray
     reachable: BoolArray
+    excitation_step: int = -1
 
 
 @dataclass(frozen=True, eq=False)
@@ -225,6 +228,8 @@ class ArrayDriver:
         self._rearm_s = np.full(axes, -math.inf)
         self._control_s = -math.inf
         self._heartbeat_counter = 0
+        self._excitation: ExcitationProgram | None = None
+        self._excitation_step = 0
 
     # -- configuration and commands from ROS -------------------------------------------------
 
@@ -292,6 +297,25 @@ class ArrayDriver:
             frames += self.codec.encode_duty_commands(np.zeros(self.shape.shape))
         return frames + self.board_controls(clear_faults=enabled)
 
+    def start_excitation(self, program: ExcitationProgram) -> None:
+        """Play a calibration program instead of the controller, from the next cycle."""
+        if not math.isclose(program.rate_hz, self.config.estimation_rate_hz):
+            raise ConfigError(f'excitation program at {program.rate_hz:g} Hz, driver at '
+                              f'{self.config.estimation_rate_hz:g} Hz')
+        self._excitation = program
+        self._excitation_step = 0
+        self.controller.reset()
+
+    def stop_excitation(self) -> None:
+        """Stop a running calibration program; control resumes with the current goals."""
+        self._excitation = None
+        self.controller.reset()
+
+    @property
+    def excitation(self) -> ExcitationProgram | None:
+        """The calibration program being played, or None."""
+        return self._excitation
+
     # -- periodic frames ----------------------------------------------------------------------
 
     def heartbeat(self) -> Message:
@@ -354,8 +378,10 @@ class ArrayDriver:
             self._close_subcycle()
         self.counters.reports[a] += 1
         self.last_seen_s[a] = now_s
-        if self.stale[a]:
-            self.stale[a] = False
+        # A board that (re)appears joins the cycle being assembled; the cycle then waits for
+        # the others until the deadline instead of closing on this board alone.
+        returning = bool(self.stale[a])
+        self.stale[a] = False
         self.last_status[a] = report.status
         status = report.status
         if a == self.config.heat_exchanger_board and math.isfinite(status.heat_exchanger_c):
@@ -373,7 +399,7 @@ class ArrayDriver:
             self._sub_started_s = now_s
         self._have[a] = True
         self._sub_time_s = now_s
-        if np.all(self._have | self.stale):
+        if not returning and np.all(self._have | self.stale):
             self._close_subcycle()
 
     def _close_subcycle(self) -> None:
@@ -468,7 +494,15 @@ class ArrayDriver:
         plan = self.planner.update(feedback_c, observable)
         setpoint = np.where(np.isnan(self._override_c), plan.setpoint_c, self._override_c)
         setpoint[~observable] = math.nan
-        duty = self.controller.update(setpoint, feedback_c, active & self.enabled, dt_s)
+        program = self._excitation
+        if program is None:
+            duty = self.controller.update(setpoint, feedback_c, active & self.enabled, dt_s)
+        else:
+            # Calibration: open-loop duties of the excitation program, through the same gate.
+            duty = program.duty(self._excitation_step)
+            self._excitation_step += 1
+            if self._excitation_step >= program.steps:
+                self._excitation = None
         temps = (dynamic_c, static_c) if cfg.feedback != 'reference' else (
             dynamic_c, static_c, feedback_c)
         duty, refused = limit_duty(duty, temps, active, axis_ok, self.enabled, cfg.safety)
@@ -483,7 +517,8 @@ class ArrayDriver:
             current_a=current, duty=duty, applied_duty=applied, joule_a2=joule, valid=valid,
             phase=phase, segment_fault=fault, goal=self.planner.goal.copy(),
             hot_segments=plan.hot_segments, board_status=board.astype(np.uint8),
-            reached=plan.reached, reachable=plan.reachable)
+            reached=plan.reached, reachable=plan.reachable,
+            excitation_step=self._excitation_step if program is not None else -1)
         return CycleResult(commands, state)
 
     def _board_states(self) -> npt.NDArray[np.int64]:

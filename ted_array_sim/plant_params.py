@@ -37,7 +37,9 @@ Where the nominal values come from (seed, sec. 2-4, and the data sheets it cites
   clamp reaches ~135 degC (V_S 0.93 V, near the boards' 0.95 V heating cutoff); every
   cooling duty up to the clamp holds the wire below the passive temperature, duty -0.4 at
   ~11 degC, and takes it from 85 to 39 degC in 1.7 s instead of 3.8 s (test_plant.py).
-- Wire contact 0.08 W/K: the wire lags the TED surface by C_wire / G = 0.1 s.
+- Wire contact 0.3 W/K: the wire, pressed by the foam into thermal paste along the 30 mm
+  (about 10 W/m K per metre of wire), lags the TED surface by C_wire / G = 27 ms; the
+  seed's reference thermocouple sat the same way.
 - SMA: 0.25 mm NiTi over 30 mm (9.5 mg, 8 mJ/K), latent heat 24 J/g, transformation
   temperatures of a 70 degC Flexinol-like alloy, 4 % recoverable strain.
 """
@@ -129,7 +131,7 @@ class PlantParams:
     wire_conductivity_martensite_w_per_m_k: float = 8.6
     wire_conductivity_austenite_w_per_m_k: float = 18.0
     gap_m: float = 3.0e-3
-    contact_conductance_w_per_k: float = 0.08
+    contact_conductance_w_per_k: float = 0.3
     foam_conductance_w_per_k: float = 0.002
     latent_heat_j_per_kg: float = 24.0e3
     mf_c: float = 42.0

@@ -143,12 +143,12 @@ def test_step_response_dominant_time_constant_is_between_1_5_and_6_s() -> None:
     assert 1.5 < -1.0 / slope < 6.0
 
 
-def test_wire_lags_the_ted_surface_by_about_a_tenth_of_a_second() -> None:
+def test_wire_lags_the_ted_surface_by_a_few_tens_of_milliseconds() -> None:
     plant = Plant(shape=ONE, spread=0.0)
     trace = plant.run(np.full((steps(1.0), 1, 1), 0.3))
     rate = np.gradient(trace.sma_temp_c[:, 0, 0], trace.time_s)
     lag_s = (trace.ted_top_c[-1, 0, 0] - trace.sma_temp_c[-1, 0, 0]) / rate[-1]
-    assert 0.05 <= lag_s <= 0.2
+    assert 0.015 <= lag_s <= 0.06
 
 
 def test_heat_exchanger_warms_with_the_total_load_over_tens_of_seconds() -> None:
@@ -183,11 +183,12 @@ def test_heating_through_the_transformation_shows_the_latent_heat_plateau() -> N
     def rate_at(temp_c: float, wire, rate) -> float:
         return float(rate[np.argmax(wire >= temp_c)])
 
-    # Identical below As, a clear dip while xi rises, back to normal past Af.
+    # Identical below As, a clear dip while xi rises (the TED's 0.23 J/K supplies most of the
+    # 0.23 J of latent heat through the well-coupled contact), back to normal past Af.
     np.testing.assert_allclose(rate_at(60.0, wire_l, rate_l), rate_at(60.0, wire_0, rate_0),
                                rtol=1e-9)
     mid = 0.5 * (p.as_c + p.af_c)
-    assert rate_at(mid, wire_l, rate_l) < 0.85 * rate_at(mid, wire_0, rate_0)
+    assert rate_at(mid, wire_l, rate_l) < 0.9 * rate_at(mid, wire_0, rate_0)
     assert 0.3 < xi_l[np.argmax(wire_l >= mid)] < 0.7
     # The transformation range takes longer to cross.
     crossing_l = np.sum((wire_l > p.as_c) & (wire_l < p.af_c))
