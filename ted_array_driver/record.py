@@ -69,7 +69,6 @@ from rosbags.typesys.store import Typestore
 from ted_array_driver.bag import (
     DEFAULT_STORAGE,
     STORAGES,
-    BagError,
     BagWriterThread,
     Storage,
     TopicSpec,
@@ -77,6 +76,7 @@ from ted_array_driver.bag import (
     add_message_types,
     jazzy_typestore,
 )
+from ted_array_driver.errors import BagError
 
 PROG = 'record'
 NODE_NAME = 'ted_array_record'
