@@ -35,6 +35,7 @@
     hot_setpoint_c: 90.0        # target while heating
     cold_setpoint_c: 32.0       # target while cooling
     standby_margin_c: 5.0       # idle hot at Ms + margin, idle cold at As - margin
+    phase_dwell_s: 0.3          # beyond a threshold this long before a segment counts as hot/cold
     # ROS interface
     start_enabled: true         # outputs enabled at start (else wait for the enable service)
     action_timeout_s: 30.0      # default set_tendons timeout, s

@@ -208,6 +208,8 @@ DRIVER_PARAMS: tuple[ParamSpec, ...] = (
               minimum=-20.0, maximum=150.0),
     ParamSpec('standby_margin_c', 'float', 'idle hot segments held at Ms + margin, idle cold '
               'ones at As - margin, degC', minimum=0.0, maximum=20.0),
+    ParamSpec('phase_dwell_s', 'float', 'a segment is hot (cold) once its estimate has stayed '
+              'beyond the threshold this long, s', minimum=0.0, maximum=5.0),
     # ROS interface
     ParamSpec('start_enabled', 'bool', 'enable the outputs at start (else wait for the enable '
               'service)', read_only=True),
@@ -294,6 +296,7 @@ class DriverConfig:
                 hot_setpoint_c=float(v['hot_setpoint_c']),
                 cold_setpoint_c=float(v['cold_setpoint_c']),
                 standby_margin_c=float(v['standby_margin_c']),
+                dwell_s=float(v['phase_dwell_s']),
                 strategy=Strategy(v['strategy'])),
             start_enabled=bool(v['start_enabled']),
             action_timeout_s=float(v['action_timeout_s']),

@@ -491,7 +491,7 @@ class ArrayDriver:
         # Observable segments have their phases tracked; active ones are also driven.
         observable = (fault == 0) & np.isfinite(feedback_c) & np.isfinite(dynamic_c)
         active = observable & axis_ok[:, None]
-        plan = self.planner.update(feedback_c, observable)
+        plan = self.planner.update(feedback_c, observable, dt_s)
         setpoint = np.where(np.isnan(self._override_c), plan.setpoint_c, self._override_c)
         setpoint[~observable] = math.nan
         program = self._excitation

@@ -62,6 +62,9 @@ class SegmentParams:
     hot_setpoint_c / cold_setpoint_c: targets while heating / cooling through the loop.
     standby_margin_c: idle hot segments are held at ms_c + standby_margin_c, idle cold ones
     at as_c - standby_margin_c (standby strategy).
+    dwell_s: a threshold counts as crossed once the estimate has stayed beyond it this long;
+    it covers the estimate's lead over the wire in fast transients (and its latent heat),
+    so that a segment declared hot has really transformed.
     """
 
     mf_c: float = 42.0
@@ -72,18 +75,20 @@ class SegmentParams:
     hot_setpoint_c: float = 90.0
     cold_setpoint_c: float = 32.0
     standby_margin_c: float = 5.0
+    dwell_s: float = 0.3
     strategy: Strategy = Strategy.STANDBY
 
     def __post_init__(self) -> None:
         values = (self.mf_c, self.ms_c, self.as_c, self.af_c, self.margin_c,
-                  self.hot_setpoint_c, self.cold_setpoint_c, self.standby_margin_c)
+                  self.hot_setpoint_c, self.cold_setpoint_c, self.standby_margin_c,
+                  self.dwell_s)
         if not all(math.isfinite(v) for v in values):
             raise ConfigError('segment temperatures must be finite')
         if not self.mf_c < self.ms_c < self.as_c < self.af_c:
             raise ConfigError('transformation temperatures must satisfy Mf < Ms < As < Af, got '
                               f'{self.mf_c}, {self.ms_c}, {self.as_c}, {self.af_c}')
-        if self.margin_c < 0.0 or self.standby_margin_c < 0.0:
-            raise ConfigError('margins must be >= 0')
+        if self.margin_c < 0.0 or self.standby_margin_c < 0.0 or self.dwell_s < 0.0:
+            raise ConfigError('margins and the dwell time must be >= 0')
         if self.cold_setpoint_c >= self.hot_setpoint_c:
             raise ConfigError(f'cold setpoint {self.cold_setpoint_c} degC must be below the hot '
                               f'setpoint {self.hot_setpoint_c} degC')
@@ -145,6 +150,8 @@ class SegmentPlanner:
         self.goal = np.zeros(shape[0], dtype=np.int64)
         self._want_hot = np.zeros(shape, dtype=bool)
         self._state = np.full(shape, _UNKNOWN, dtype=np.int8)
+        self._above_s = np.zeros(shape)    # how long the estimate has been beyond a threshold
+        self._below_s = np.zeros(shape)
 
     def set_params(self, params: SegmentParams) -> None:
         """Swap thresholds, setpoints or strategy; assignments and phases are kept."""
@@ -162,19 +169,22 @@ class SegmentPlanner:
             raise ValueError(f'hot segment count out of range 0..{self.shape[1]}')
         self.goal[axis_idx] = counts
 
-    def update(self, temp_c: FloatArray, healthy: BoolArray) -> Plan:
+    def update(self, temp_c: FloatArray, healthy: BoolArray, dt_s: float = 0.0) -> Plan:
         """Advance phases from the estimates and re-plan assignments and setpoints.
 
         temp_c: (axes, segs) temperature feedback, degC (NaN = unknown). healthy: (axes, segs)
         bool, segments that can be controlled (valid estimate, no channel fault, board ok).
+        dt_s: time since the last update, s (for the dwell time).
         """
         p = self.params
         known = np.isfinite(temp_c) & healthy
         with np.errstate(invalid='ignore'):
             above = known & (temp_c >= p.hot_threshold_c)
             below = known & (temp_c <= p.cold_threshold_c)
-        self._state[above] = _HOT
-        self._state[below] = _COLD
+        self._above_s = np.where(above, self._above_s + dt_s, 0.0)
+        self._below_s = np.where(below, self._below_s + dt_s, 0.0)
+        self._state[above & (self._above_s >= p.dwell_s)] = _HOT
+        self._state[below & (self._below_s >= p.dwell_s)] = _COLD
         # A segment we could not observe has an unknown physical state until it crosses a
         # threshold again.
         self._state[~known] = _UNKNOWN

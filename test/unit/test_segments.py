@@ -15,8 +15,8 @@ P = SegmentParams()
 ALL = np.ones(SHAPE, bool)
 
 
-def planner(strategy: Strategy = Strategy.STANDBY) -> SegmentPlanner:
-    return SegmentPlanner(SHAPE, SegmentParams(strategy=strategy))
+def planner(strategy: Strategy = Strategy.STANDBY, dwell_s: float = 0.0) -> SegmentPlanner:
+    return SegmentPlanner(SHAPE, SegmentParams(strategy=strategy, dwell_s=dwell_s))
 
 
 def test_adding_hot_segments_picks_the_warmest_cold_ones() -> None:
@@ -70,6 +70,20 @@ def test_phase_tracking_uses_hysteresis_around_the_transformation() -> None:
     temp[0] = P.cold_threshold_c - 0.1
     plan = pl.update(temp, ALL)
     assert (plan.phase[0] == Phase.COLD).all() and plan.hot_segments[0] == 0 and plan.reached[0]
+
+
+def test_a_threshold_counts_as_crossed_only_after_the_dwell_time() -> None:
+    pl = planner(dwell_s=0.3)
+    pl.set_goals([0], [8])
+    temp = np.full(SHAPE, P.hot_threshold_c + 1.0)
+    phases = [pl.update(temp, ALL, 0.1).phase[0, 0] for _ in range(4)]
+    assert phases == [Phase.HEATING, Phase.HEATING, Phase.HOT, Phase.HOT]
+    # Dipping below the threshold restarts the count.
+    pl2 = planner(dwell_s=0.3)
+    pl2.set_goals([0], [8])
+    for t in (1.0, 1.0, -1.0, 1.0, 1.0):
+        plan = pl2.update(np.full(SHAPE, P.hot_threshold_c + t), ALL, 0.1)
+    assert plan.phase[0, 0] == Phase.HEATING
 
 
 def test_standby_strategy_holds_idle_segments_inside_the_hysteresis_loop() -> None:
@@ -129,7 +143,8 @@ def test_the_assignment_never_exceeds_the_goal_or_uses_a_faulted_segment(
 
 @pytest.mark.parametrize('kwargs', [
     dict(mf_c=60.0), dict(hot_setpoint_c=80.0), dict(cold_setpoint_c=40.0),
-    dict(cold_setpoint_c=95.0), dict(standby_margin_c=9.0), dict(margin_c=float('nan'))])
+    dict(cold_setpoint_c=95.0), dict(standby_margin_c=9.0), dict(margin_c=float('nan')),
+    dict(dwell_s=-0.1)])
 def test_inconsistent_segment_parameters_are_rejected_with_a_reason(kwargs) -> None:
     with pytest.raises(ConfigError):
         SegmentParams(**kwargs)
