@@ -23,6 +23,10 @@ Values are NamedTuples (the fastest immutable value type to build in the hot pat
 physical quantities they carry are floats in SI-ish units named in the field (``_v``, ``_a``,
 ``_c``), with NaN for "invalid / not available".
 
+The simulator sends the reports of all boards at once: :meth:`Codec.encode_reports` encodes a
+:class:`ReportBatch` (the reports as arrays, one row per board) with numpy, byte for byte
+what :meth:`Codec.encode_report` makes of each report, with the same validation.
+
 Run ``python -m ted_array_driver.protocol`` to print the bus-load budget.
 """
 
@@ -33,7 +37,7 @@ import math
 import sys
 from collections.abc import Callable, Iterable, Sequence
 from enum import Enum, IntEnum, IntFlag
-from typing import NamedTuple, Union
+from typing import Any, NamedTuple, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -229,6 +233,84 @@ class BoardReport(NamedTuple):
     seebeck_v: tuple[float, ...]
     current_a: tuple[float, ...]
     duty: tuple[float, ...]
+
+
+class ReportBatch(NamedTuple):
+    """The reports of ``n`` boards as arrays, one row per report, in the order they are sent.
+
+    The input of :meth:`Codec.encode_reports` (the simulator's board emulation produces
+    it): field for field a :class:`BoardReport` with its :class:`BoardStatus` flattened in,
+    each field an array with one entry per report. ``axis``, ``counter`` (0..15), ``flags``,
+    ``saturated_mask``, ``open_mask``, ``overcurrent_mask`` (0..255) and ``report_divider``
+    (1..20) are integer arrays of shape (n,); ``heat_exchanger_c`` is (n,) degC, NaN = not
+    available; ``seebeck_v`` (V, NaN = invalid), ``current_a`` (A, NaN = n/a) and ``duty``
+    (-1..1) are (n, 8), TED 0..7. Nothing is checked here: the encoder validates.
+    """
+
+    axis: npt.NDArray[np.integer[Any]]
+    counter: npt.NDArray[np.integer[Any]]
+    flags: npt.NDArray[np.integer[Any]]
+    saturated_mask: npt.NDArray[np.integer[Any]]
+    open_mask: npt.NDArray[np.integer[Any]]
+    overcurrent_mask: npt.NDArray[np.integer[Any]]
+    heat_exchanger_c: npt.NDArray[np.float64]
+    report_divider: npt.NDArray[np.integer[Any]]
+    seebeck_v: npt.NDArray[np.float64]
+    current_a: npt.NDArray[np.float64]
+    duty: npt.NDArray[np.float64]
+
+    @property
+    def size(self) -> int:
+        """Number of reports (``len()`` of a NamedTuple is its number of fields)."""
+        return len(self.axis)
+
+    @classmethod
+    def from_reports(cls, reports: Sequence[BoardReport]) -> ReportBatch:
+        """Return the batch of ``reports``; raise ProtocolError where encode_report would.
+
+        The integer fields are checked for their type as :meth:`Codec.encode_report` checks
+        them (an integer, not a bool), and each status must belong to its report.
+        """
+        def ints(name: str, values: Iterable[int]) -> npt.NDArray[np.int64]:
+            # The type check of encode_report; its ranges are the encoder's to check.
+            return np.array([_check_int(name, v, -(1 << 63), (1 << 63) - 1) for v in values],
+                            dtype=np.int64)
+
+        def floats(name: str, rows: list[Sequence[float]], count: int
+                   ) -> npt.NDArray[np.float64]:
+            for row in rows:
+                _values(name, row, count)
+            try:
+                return np.array(rows, dtype=np.float64).reshape(len(rows), count)
+            except (TypeError, ValueError) as exc:
+                raise ProtocolError(f'{name} must be numbers: {exc}') from exc
+
+        for report in reports:
+            _check_status_of(report)
+        statuses = [r.status for r in reports]
+        return cls(
+            ints('axis', (r.axis for r in reports)),
+            ints('counter', (r.counter for r in reports)),
+            ints('flags', (s.flags for s in statuses)),
+            ints('saturated_mask', (s.saturated_mask for s in statuses)),
+            ints('open_mask', (s.open_mask for s in statuses)),
+            ints('overcurrent_mask', (s.overcurrent_mask for s in statuses)),
+            floats('heat_exchanger_c', [[s.heat_exchanger_c] for s in statuses], 1)[:, 0],
+            ints('report_divider', (s.report_divider for s in statuses)),
+            floats('seebeck_v', [r.seebeck_v for r in reports], TEDS_PER_BOARD),
+            floats('current_a', [r.current_a for r in reports], TEDS_PER_BOARD),
+            floats('duty', [r.duty for r in reports], TEDS_PER_BOARD))
+
+    def to_reports(self) -> list[BoardReport]:
+        """Return the reports as :class:`BoardReport` values (Python ints and floats)."""
+        out = []
+        for (a, c, flags, saturated, open_mask, overcurrent, temp_c, divider, seebeck_v,
+             current_a, duty) in zip(*(np.asarray(f).tolist() for f in self), strict=True):
+            status = _new(BoardStatus, (a, c, BoardFlag(flags), saturated, open_mask,
+                                        overcurrent, temp_c, divider))
+            out.append(_new(BoardReport, (a, c, status, tuple(seebeck_v), tuple(current_a),
+                                          tuple(duty))))
+        return out
 
 
 #: Everything :meth:`Codec.decode` returns.
@@ -454,10 +536,18 @@ def _to_raw(name: str, value: float, per_raw: float, low: int, high: int,
         return nan_raw
     if not math.isfinite(x):
         raise ProtocolError(f'{name} must be finite, got {x}')
-    raw = round(x / per_raw)
+    scaled = x / per_raw
+    raw = round(scaled) if math.isfinite(scaled) else high + 1     # huge: out of range
     if not low <= raw <= high:
         raise ProtocolError(f'{name} {x:g} is outside {low * per_raw:g}..{high * per_raw:g}')
     return raw
+
+
+def _check_status_of(report: BoardReport) -> None:
+    status = report.status
+    if status.axis != report.axis or status.counter != report.counter:
+        raise ProtocolError(f'status of axis {status.axis} counter {status.counter} in the '
+                            f'report of axis {report.axis} counter {report.counter}')
 
 
 def _values(name: str, values: Sequence[float], count: int) -> Sequence[float]:
@@ -569,6 +659,8 @@ class Codec:
                     f'{part.name}_{a}')
         self._table = table
         self._crc_seeds = {i: _crc_seed(i) for i in table}
+        self._report_high = np.array([axes - 1] + [c.high for c in _COLUMNS[1:]],
+                                     dtype=np.float64)
         self._encoders: dict[type, Callable[[Frame], Message]] = {
             HostHeartbeat: self._encode_heartbeat_value,
             DutyCommand: self._encode_duty_value,
@@ -729,14 +821,40 @@ class Codec:
         return [_message(report_frame_id(axis, ReportPart(k)), p.to_bytes(n, 'little'))
                 for k, (p, n) in enumerate(zip(payloads, lengths, strict=True))]
 
+    def encode_reports(self, batch: ReportBatch) -> list[Message]:
+        """Encode several whole reports at once: what :meth:`encode_report` returns for each.
+
+        The frames of row 0 first, then those of row 1, ...: 6 classic frames per report
+        (STATUS, SEEBECK_A/B, DRIVE_A/B/C), or 1 REPORT_FD frame in the FD profile; byte for
+        byte the frames of :meth:`encode_report`, with the same validation (a ProtocolError
+        naming the row and the signal). For the simulator, which sends the reports of all
+        boards every report period: numpy does the raw values and the bit packing.
+        """
+        fields = _raw_fields(batch, self._report_high)
+        first_ids = REPORT_ID + REPORT_ID_STRIDE * fields[:, 0]
+        data = _payloads(fields).tobytes()
+        if self.profile is Profile.FD:
+            seeds = self._crc_seeds
+            out = []
+            for row, rid in enumerate((first_ids + _FD_PART).tolist()):
+                body = data[48 * row:48 * row + _FD_BODY_BYTES]
+                crc = binascii.crc_hqx(body, seeds[rid]).to_bytes(2, 'little')
+                out.append(Message(arbitration_id=rid, is_extended_id=False,
+                                   data=bytearray(body + crc), dlc=48, is_fd=True,
+                                   bitrate_switch=True))
+            return out
+        ids = (first_ids[:, None] + _CLASSIC_PARTS).ravel().tolist()
+        buffer = bytearray(data)       # slices are bytearrays: Message keeps them uncopied
+        return [Message(arbitration_id=i, is_extended_id=False, data=buffer[o:o + dlc],
+                        dlc=dlc, is_fd=False, bitrate_switch=False)
+                for i, o, dlc in zip(ids, range(0, 8 * len(ids), 8),
+                                     _CLASSIC_DLCS * len(first_ids), strict=True)]
+
     def _check_report(self, report: BoardReport) -> tuple[int, int, BoardStatus]:
         axis = self._check_axis(report.axis)
         counter = _check_int('counter', report.counter, 0, 15)
-        status = report.status
-        if status.axis != axis or status.counter != counter:
-            raise ProtocolError(f'status of axis {status.axis} counter {status.counter} in the '
-                                f'report of axis {axis} counter {counter}')
-        return axis, counter, status
+        _check_status_of(report)
+        return axis, counter, report.status
 
     def _classic_only(self, what: str) -> None:
         if self.profile is not Profile.CLASSIC:
@@ -839,6 +957,164 @@ def _duty_raw(duty: npt.ArrayLike, shape: tuple[int, ...]) -> npt.NDArray[np.int
         worst = float(values.flat[int(np.argmax(np.abs(values)))])
         raise ProtocolError(f'duty {worst:g} is outside -1..1')
     return raw.astype(np.int8)
+
+
+# -- encoding many reports at once (the simulator's hot path) --------------------------------
+#
+# The same validation and the same raw values as encode_report (_check_int and _to_raw, value
+# by value), computed with numpy for every report of a ReportBatch at once: one row per
+# report, one column per raw field (_COLUMNS). The bit packing is one integer matrix product:
+# a frame's payload is the sum of its raw fields, each shifted to its bit offset (the fields
+# do not overlap), i.e. fields @ (2 ** offset) with a (field, frame) table of offsets.
+
+class _Column(NamedTuple):
+    """One raw field of a report: how encode_report checks and scales it."""
+
+    signal: str              #: the name errors give (encode_report's)
+    per_raw: float           #: raw step (1 for the integer fields)
+    low: int                 #: range of the raw value
+    high: int
+    nan_raw: int | None      #: raw value of NaN where NaN is allowed (None: an error)
+    bits: int                #: width of the field (two's complement for the signed ones)
+
+
+#: The integer fields of a ReportBatch, the first columns, in this order.
+_INT_FIELDS = ('axis', 'counter', 'flags', 'saturated_mask', 'open_mask', 'overcurrent_mask',
+               'report_divider')
+_COLUMNS = (
+    [_Column('axis', 1.0, 0, MAX_BOARDS - 1, None, 0),   # the codec's axes; not in a payload
+     _Column('counter', 1.0, 0, 15, None, 4),
+     _Column('flags', 1.0, 0, 255, None, 8),
+     _Column('saturated_mask', 1.0, 0, 255, None, 8),
+     _Column('open_mask', 1.0, 0, 255, None, 8),
+     _Column('overcurrent_mask', 1.0, 0, 255, None, 8),
+     _Column('report_divider', 1.0, 1, MAX_REPORT_DIVIDER, None, 8),
+     _Column('heat_exchanger_c', TEMP_C_PER_RAW, -32767, 32767, -32768, 16)]
+    + [_Column(f'Seebeck{i}', SEEBECK_V_PER_RAW, -16383, 16383, -16384, 15) for i in range(8)]
+    + [_Column(f'Current{i}', CURRENT_A_PER_RAW, 0, 4094, _CURRENT_NA_RAW, 12)
+       for i in range(8)]
+    + [_Column(f'AppliedDuty{i}', DUTY_PER_RAW, -127, 127, None, 8) for i in range(8)])
+_COL_TEMP, _COL_SEEBECK, _COL_CURRENT, _COL_DUTY = 7, 8, 16, 24
+_PER_RAW = np.array([c.per_raw for c in _COLUMNS])
+_LOW = np.array([c.low for c in _COLUMNS], dtype=np.float64)
+_NAN_OK = np.array([c.nan_raw is not None for c in _COLUMNS])
+_NAN_RAW = np.array([c.nan_raw or 0 for c in _COLUMNS], dtype=np.float64)
+_FIELD_MASK = np.array([(1 << c.bits) - 1 for c in _COLUMNS], dtype=np.int64)
+#: Summary bits of the flags (summary_flags): saturated 1, open 4, over-current 2.
+_SUMMARY_BITS = np.array([1, 4, 2])
+
+
+def _payload_layout() -> npt.NDArray[np.uint64]:
+    """Return the (columns, 6) table of 2 ** (bit offset) of each raw field in each frame.
+
+    Frames (columns): STATUS, SEEBECK_A, SEEBECK_B, DRIVE_A, DRIVE_B, DRIVE_C; the offsets
+    are docs/protocol.md's (and those of _status_int, _seebeck_int, _drive_int).
+    """
+    status_offsets = {'flags': 8, 'saturated_mask': 16, 'open_mask': 24,
+                      'overcurrent_mask': 32, 'heat_exchanger_c': 40, 'report_divider': 56}
+    layout = np.zeros((len(_COLUMNS), 6), dtype=np.uint64)
+    layout[_INT_FIELDS.index('counter'), :] = 1        # the Counter starts every frame
+    for column, spec in enumerate(_COLUMNS):
+        if spec.signal in status_offsets:
+            layout[column, 0] = 1 << status_offsets[spec.signal]
+    for i in range(8):
+        layout[_COL_SEEBECK + i, 1 + i // 4] = 1 << (4 + 15 * (i % 4))
+    for part, (_kind, first, count) in enumerate(_DRIVE_PARTS):
+        for j in range(count):
+            layout[_COL_CURRENT + first + j, 3 + part] = 1 << (4 + 20 * j)
+            layout[_COL_DUTY + first + j, 3 + part] = 1 << (4 + 20 * j + 12)
+    return layout
+
+
+_PAYLOAD_LAYOUT = _payload_layout()
+#: Offsets of the report frames from a board's first report id, and their DLCs (classic).
+_CLASSIC_PARTS = np.array([ReportPart.STATUS, ReportPart.SEEBECK_A, ReportPart.SEEBECK_B]
+                          + [part for part, _first, _n in _DRIVE_PARTS], dtype=np.int64)
+_CLASSIC_DLCS = (8, 8, 8) + tuple(_drive_dlc(n) for _part, _first, n in _DRIVE_PARTS)
+#: REPORT_FD carries the six classic payloads back to back: 5 * 8 bytes + DRIVE_C's 6.
+_FD_BODY_BYTES = 46
+_FD_PART = int(ReportPart.REPORT_FD)
+
+
+def _batch_matrix(batch: ReportBatch) -> npt.NDArray[np.float64]:
+    """Return the values of ``batch`` as one (n, columns) float matrix (_COLUMNS' order).
+
+    Checks shapes and types: integer arrays for the integer fields (float64 holds their
+    values exactly, and whatever it cannot hold is out of range).
+    """
+    n = len(batch.axis) if np.ndim(batch.axis) == 1 else -1
+    x = np.empty((max(n, 0), len(_COLUMNS)))
+    for column, name in enumerate(_INT_FIELDS):
+        values = np.asarray(getattr(batch, name))
+        if values.shape != (n,) or values.dtype.kind not in 'iu':
+            raise ProtocolError(f'{name} must be integers of shape (n,), got {values.dtype} of '
+                                f'shape {values.shape} (n = {n})')
+        x[:, column] = values
+    for name, first, shape in (('heat_exchanger_c', _COL_TEMP, (n,)),
+                               ('seebeck_v', _COL_SEEBECK, (n, TEDS_PER_BOARD)),
+                               ('current_a', _COL_CURRENT, (n, TEDS_PER_BOARD)),
+                               ('duty', _COL_DUTY, (n, TEDS_PER_BOARD))):
+        try:
+            values = np.asarray(getattr(batch, name), dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ProtocolError(f'{name} must be numbers of shape {shape}: {exc}') from exc
+        if values.shape != shape:
+            raise ProtocolError(f'{name} must have shape {shape}, got {values.shape}')
+        width = shape[1] if len(shape) == 2 else 1
+        x[:, first:first + width] = values.reshape(n, width)
+    return x
+
+
+def _raw_fields(batch: ReportBatch, high: npt.NDArray[np.float64]) -> npt.NDArray[np.int64]:
+    """Validate ``batch`` as encode_report does; return its raw fields, (n, columns).
+
+    ``high``: the upper end of each column's range (the codec's axes - 1 for the axis).
+    """
+    x = _batch_matrix(batch)
+    with np.errstate(over='ignore'):            # a huge value: inf, out of range below
+        raw = np.rint(x / _PER_RAW)             # half to even, as round() in _to_raw
+    nan = np.isnan(raw) & _NAN_OK
+    ok = (raw >= _LOW) & (raw <= high)          # False for NaN and +-inf
+    ok |= nan
+    if not ok.all():
+        i, column = np.unravel_index(int(np.argmax(~ok)), ok.shape)
+        spec = _COLUMNS[column]
+        value = float(x[i, column])
+        if column < len(_INT_FIELDS):
+            reason = (f'{getattr(batch, spec.signal)[i]} is not in '
+                      f'{spec.low}..{int(high[column])}')
+        elif not math.isfinite(value):
+            reason = f'must be finite, got {value}'
+        else:
+            reason = (f'{value:g} is outside {spec.low * spec.per_raw:g}..'
+                      f'{spec.high * spec.per_raw:g}')
+        raise ProtocolError(f'report {i}: {spec.signal} {reason}')
+    np.copyto(raw, _NAN_RAW, where=nan)
+    fields: npt.NDArray[np.int64] = raw.astype(np.int64)
+    flags = fields[:, 2]
+    disagree = (flags & 7) != (fields[:, 3:6] != 0) @ _SUMMARY_BITS
+    if disagree.any():
+        row = int(np.argmax(disagree))
+        raise ProtocolError(f'report {row}: flags {BoardFlag(int(flags[row]))!r} disagree '
+                            'with the fault masks: use summary_flags()')
+    thermocouple = flags & BoardFlag.THERMOCOUPLE_FAULT.value
+    if thermocouple.any():
+        faulty = (thermocouple != 0) & (fields[:, _COL_TEMP] != -32768)
+        if faulty.any():
+            raise ProtocolError(f'report {int(np.argmax(faulty))}: THERMOCOUPLE_FAULT requires '
+                                'heat_exchanger_c = NaN')
+    return fields
+
+
+def _payloads(fields: npt.NDArray[np.int64]) -> npt.NDArray[np.uint64]:
+    """Return the (n, 6) classic payloads of raw ``fields``, little-endian uint64 each.
+
+    Columns: STATUS, SEEBECK_A, SEEBECK_B, DRIVE_A, DRIVE_B, DRIVE_C, each the frame's bytes
+    as an integer (what _status_int, _seebeck_int and _drive_int return for one report).
+    """
+    unsigned = (fields & _FIELD_MASK).astype(np.uint64)
+    payloads: npt.NDArray[np.uint64] = np.matmul(unsigned, _PAYLOAD_LAYOUT)
+    return payloads.astype('<u8', copy=False)
 
 
 # -- assembling classic reports --------------------------------------------------------------

@@ -83,7 +83,7 @@ def excite(loop: Loopback, params: ExcitationParams | None = None, seed: int = 0
 
 
 def recording(trace: Trace, noise_c: float = REFERENCE_NOISE_C, seed: int = 0) -> Recording:
-    """The identification input: the readings plus thermocouple references with noise."""
+    """Return the identification input: readings plus thermocouple references with noise."""
     rng = np.random.default_rng(seed)
     reference = trace.truth_c + noise_c * rng.standard_normal(trace.truth_c.shape)
     return Recording(time_s=trace.time_s, reference_c=reference,

@@ -18,7 +18,9 @@ ADC sticks or saturates at a rail (the seed's leakage problem, sec. 2.1), a TED 
 noise burst. Frame-level faults (corruption, latency, loss) live in ted_array_sim/link.py.
 
 Pure: numpy and the shared codec's value types; no bus, no clock (times are passed in).
-Arrays have the array shape (axes, segments_per_axis) unless noted.
+Arrays have the array shape (axes, segments_per_axis) unless noted. The reports come out as
+one :class:`ReportBatch` per period (:meth:`BoardFirmware.step_batch`, what the simulation
+encodes), or as :class:`BoardReport` values (:meth:`BoardFirmware.step`).
 """
 
 from __future__ import annotations
@@ -42,12 +44,11 @@ from ted_array_driver.protocol import (
     BoardControl,
     BoardFlag,
     BoardReport,
-    BoardStatus,
     DutyCommand,
     Frame,
     HostHeartbeat,
     Profile,
-    summary_flags,
+    ReportBatch,
 )
 from ted_array_sim.plant import Plant, PwmPeriod
 
@@ -119,7 +120,18 @@ class BoardFirmware:
         self.shape = shape
         n_axes = shape.axes
         self._rng = np.random.default_rng(np.random.SeedSequence([seed, 0x5EED]))
-        self._lsb_v = self.params.adc_ref_v / (2 ** self.params.adc_bits)
+        p = self.params
+        self._lsb_v = p.adc_ref_v / (2 ** p.adc_bits)
+        self._full_code = 2 ** p.adc_bits - 1
+        self._margin_codes = p.rail_margin_v / self._lsb_v
+        #: The plus and the minus terminal are bias_v +- V_S / 2: V_S times these.
+        self._half_signs = np.array([0.5, -0.5]).reshape(2, 1, 1)
+        #: Mask bit of each TED (bit i = TED i), for the per-board fault masks.
+        self._ted_bits = 1 << np.arange(shape.segments_per_axis, dtype=np.int64)
+        self._axis_numbers = np.arange(n_axes)               # batches get views of it
+        self._axis_numbers.flags.writeable = False
+        self._thermocouple_board = np.arange(n_axes) == p.thermocouple_board
+        self._flag_conditions = np.zeros((len(_FLAG_VALUES), n_axes), dtype=bool)
         # Host interface state, per board.
         self.enabled = np.zeros(n_axes, dtype=bool)          # power-on: disabled
         self.outputs_enabled = True                          # HOST_HEARTBEAT global enable
@@ -129,9 +141,13 @@ class BoardFirmware:
         self._last_cmd_s = np.full(n_axes, -math.inf)
         self._rejected = np.zeros(n_axes, dtype=bool)
         self._duty_cmd = shape.full(0.0)
-        # Channel latches and per-period state.
-        self._overcurrent = np.zeros(shape.shape, dtype=bool)
-        self._open = np.zeros(shape.shape, dtype=bool)
+        # Channel latches and per-period state. The three fault masks of the STATUS frame
+        # are views of one array, so that one product packs all of them: update them in
+        # place only (|=, [...] = False), never rebind them.
+        self._channel_faults = np.zeros((3, *shape.shape), dtype=bool)
+        self._saturated = self._channel_faults[0]    # this window (cleared with the window)
+        self._open = self._channel_faults[1]         # latched until ClearFaults
+        self._overcurrent = self._channel_faults[2]  # latched until ClearFaults
         self._open_count = np.zeros(shape.shape, dtype=np.int64)
         self._cutoff = np.zeros(shape.shape, dtype=bool)
         self._last_sample_v = shape.full(0.0)
@@ -144,15 +160,17 @@ class BoardFirmware:
         self._sum_i2d = shape.full(0.0)
         self._sum_absd = shape.full(0.0)
         self._sum_d = shape.full(0.0)
-        self._saturated = np.zeros(shape.shape, dtype=bool)
         self._sum_hx_c = 0.0
-        # Injected faults: masks and the sim time they end at (inf = until cleared).
+        # Injected faults: masks and the sim time they end at (inf = until cleared). Set
+        # them through inject(): it keeps _channel_faults_until_s, the latest end of any
+        # channel fault, so that the periods after it skip the fault masks altogether.
         self.silent_until_s = np.full(n_axes, -math.inf)
         self.stuck_until_s = shape.full(-math.inf)
         self.saturated_until_s = shape.full(-math.inf)
         self.open_until_s = shape.full(-math.inf)
         self.noise_until_s = shape.full(-math.inf)
         self.noise_extra_v = shape.full(0.0)
+        self._channel_faults_until_s = -math.inf
         self.applied_duty = shape.full(0.0)
 
     # -- host frames ------------------------------------------------------------------------
@@ -214,6 +232,8 @@ class BoardFirmware:
             self.noise_extra_v[rows, cols] = value
         else:
             raise ValueError(f'{fault.name} is a link fault, not a board fault')
+        self._channel_faults_until_s = max(float(arr.max()) for arr in (
+            self.stuck_until_s, self.saturated_until_s, self.open_until_s, self.noise_until_s))
 
     def silent(self, time_s: float) -> BoolArray:
         """Return (axes,) the boards that send nothing at ``time_s``."""
@@ -221,140 +241,155 @@ class BoardFirmware:
 
     # -- the PWM period ----------------------------------------------------------------------
 
-    def _duty_to_apply(self, time_s: float) -> FloatArray:
-        p = self.params
-        tripped_now = self.enabled & (time_s - self._last_host_s > p.watchdog_s)
-        self.watchdog_tripped |= tripped_now
-        timed_out = time_s - self._last_cmd_s > p.command_timeout_s
-        on = self.enabled & ~self.watchdog_tripped & ~timed_out & self.outputs_enabled
-        duty = np.clip(self._duty_cmd, -p.max_duty, p.max_duty)
-        duty = np.where(on[:, None] & ~self._overcurrent, duty, 0.0)
-        duty[self._cutoff & (duty > 0.0)] = 0.0
-        return duty
-
     def step(self) -> list[BoardReport]:
-        """Run one PWM period of every board; return the reports completed by it."""
+        """Run one PWM period of every board; return the reports completed by it.
+
+        :meth:`step_batch` with the reports as :class:`BoardReport` values.
+        """
+        batch = self.step_batch()
+        return [] if batch is None else batch.to_reports()
+
+    def step_batch(self) -> ReportBatch | None:
+        """Run one PWM period of every board; return the reports completed by it, as arrays.
+
+        One row per board whose report window ended with this period, in board order, but
+        the silent boards (so the batch may be empty); None if no window ended.
+        """
         p = self.params
         t0 = self.plant.time_s
         duty = self._duty_to_apply(t0)
         self.applied_duty = duty
-        open_circuit = self.open_until_s > t0
+        # Past the end of every channel fault, the fault masks are all False: skip them.
+        open_circuit = (self.open_until_s > t0 if t0 < self._channel_faults_until_s
+                        else None)
         period: PwmPeriod = self.plant.step(duty, open_circuit)
         t1 = self.plant.time_s
-        sample_v, saturated = self._sample_seebeck(period, t1)
-        current_a = self._sample_current(period, duty)
+        # The period's noise in one draw (the same numbers as one draw each): the two
+        # terminal samples, the current sample, the thermocouple.
+        size = self.shape.size
+        noise = self._rng.standard_normal(3 * size + 1)
+        sample_v, saturated = self._sample_seebeck(
+            period, noise[:2 * size].reshape(2, *self.shape.shape), t1)
+        abs_duty = np.abs(duty)
+        driven = abs_duty >= p.open_min_duty
+        current_a = self._sample_current(
+            period, duty, driven, noise[2 * size:3 * size].reshape(self.shape.shape))
 
-        driven = np.abs(duty) >= p.open_min_duty
-        self._overcurrent |= np.abs(current_a) > p.overcurrent_a
-        weak = driven & (np.abs(current_a) < p.open_current_a)
+        abs_current_a = np.abs(current_a)
+        self._overcurrent |= abs_current_a > p.overcurrent_a
+        weak = driven & (abs_current_a < p.open_current_a)
         self._open_count = np.where(weak, self._open_count + 1, 0)
         self._open |= self._open_count >= p.open_samples
         valid = ~saturated
         self._cutoff = valid & (sample_v > p.seebeck_cutoff_v)
 
         # Window accumulation: P over the window is sum(i^2 |d|)/n exactly (seed eq. 4).
-        self._sum_v += np.where(valid, sample_v, 0.0)
+        np.add(self._sum_v, sample_v, out=self._sum_v, where=valid)   # mean of valid ones
         self._n_valid += valid
-        self._sum_i2d += current_a * current_a * np.abs(duty)
-        self._sum_absd += np.abs(duty)
+        self._sum_i2d += current_a * current_a * abs_duty
+        self._sum_absd += abs_duty
         self._sum_d += duty
         self._saturated |= saturated
-        self._sum_hx_c += self.plant.heat_exchanger_c + p.thermocouple_noise_c * float(
-            self._rng.standard_normal())
+        self._sum_hx_c += self.plant.heat_exchanger_c + p.thermocouple_noise_c * float(noise[-1])
         self._periods += 1
         due = self._periods >= self.report_divider
-        if not due.any():
-            return []
-        return self._reports(np.flatnonzero(due), t1)
+        if not np.count_nonzero(due):
+            return None
+        return self._reports(due, t1)
 
-    def _sample_seebeck(self, period: PwmPeriod, time_s: float) -> tuple[FloatArray, BoolArray]:
-        """Sample the two floating terminals at the end of the undriven part of the period."""
+    def _duty_to_apply(self, time_s: float) -> FloatArray:
         p = self.params
-        noise = p.adc_noise_v + np.where(self.noise_until_s > time_s, self.noise_extra_v, 0.0)
-        half = 0.5 * period.seebeck_v
-        plus = p.bias_v + half + noise * self._rng.standard_normal(self.shape.shape)
-        minus = p.bias_v - half + noise * self._rng.standard_normal(self.shape.shape)
-        # The seed's leakage problem: a floating terminal pulled to a rail.
-        leaking = self.saturated_until_s > time_s
-        plus = np.where(leaking, p.adc_ref_v, plus)
-        lsb, full = self._lsb_v, 2 ** p.adc_bits - 1
-        code_plus = np.clip(np.round(plus / lsb), 0, full)
-        code_minus = np.clip(np.round(minus / lsb), 0, full)
-        margin = p.rail_margin_v / lsb
-        saturated = ((code_plus <= margin) | (code_plus >= full - margin)
-                     | (code_minus <= margin) | (code_minus >= full - margin))
-        sample_v = (code_plus - code_minus) * lsb
-        stuck = self.stuck_until_s > time_s
-        sample_v = np.where(stuck, self._last_sample_v, sample_v)
+        self.watchdog_tripped |= self.enabled & (time_s - self._last_host_s > p.watchdog_s)
+        timed_out = time_s - self._last_cmd_s > p.command_timeout_s
+        on = self.enabled & ~(self.watchdog_tripped | timed_out) & self.outputs_enabled
+        duty = np.minimum(np.maximum(self._duty_cmd, -p.max_duty), p.max_duty)   # clip
+        allowed = on[:, None] & ~(self._overcurrent | (self._cutoff & (duty > 0.0)))
+        return np.where(allowed, duty, 0.0)
+
+    def _sample_seebeck(self, period: PwmPeriod, noise: FloatArray,
+                        time_s: float) -> tuple[FloatArray, BoolArray]:
+        """Sample the two floating terminals at the end of the undriven part of the period.
+
+        ``noise``: (2, axes, segs) standard normal, for the plus and the minus terminal.
+        """
+        p = self.params
+        faults = time_s < self._channel_faults_until_s     # else every fault mask is False
+        noise_v: float | FloatArray = p.adc_noise_v
+        if faults:
+            noise_v = noise_v + np.where(self.noise_until_s > time_s, self.noise_extra_v, 0.0)
+        # Both terminals at once: bias_v +- V_S / 2, plus noise.
+        terminal_v = self._half_signs * period.seebeck_v
+        terminal_v += p.bias_v
+        terminal_v += noise_v * noise
+        if faults:      # the seed's leakage problem: a floating terminal pulled to a rail
+            np.copyto(terminal_v[0], p.adc_ref_v, where=self.saturated_until_s > time_s)
+        code = np.rint(terminal_v / self._lsb_v)
+        np.minimum(np.maximum(code, 0, out=code), self._full_code, out=code)    # clip
+        margin = self._margin_codes
+        at_rail = (code <= margin) | (code >= self._full_code - margin)
+        saturated = at_rail[0] | at_rail[1]
+        sample_v = (code[0] - code[1]) * self._lsb_v
+        if faults:
+            sample_v = np.where(self.stuck_until_s > time_s, self._last_sample_v, sample_v)
         self._last_sample_v = sample_v
         return sample_v, saturated
 
-    def _sample_current(self, period: PwmPeriod, duty: FloatArray) -> FloatArray:
+    def _sample_current(self, period: PwmPeriod, duty: FloatArray, sampled: BoolArray,
+                        noise: FloatArray) -> FloatArray:
         """Sample the current-sense resistor mid-pulse (0 where the TED is not driven).
 
-        A pulse shorter than MIN_CURRENT_PULSE_S gives no sample; the channel's last sample
-        stands in for it, so its Joule heat still counts in the window's P.
+        A pulse shorter than MIN_CURRENT_PULSE_S gives no sample (``sampled`` False); the
+        channel's last sample stands in for it, so its Joule heat still counts in the
+        window's P. ``noise``: (axes, segs) standard normal.
         """
-        noise = self.params.current_noise_a * self._rng.standard_normal(self.shape.shape)
-        sampled = np.abs(duty) >= self.params.open_min_duty
-        measured = np.abs(period.current_a) + noise
+        measured = np.abs(period.current_a) + self.params.current_noise_a * noise
         np.copyto(self._last_current_a, measured, where=sampled)
-        return np.where(duty != 0.0, np.where(sampled, measured, self._last_current_a), 0.0)
+        return np.where(duty != 0.0, self._last_current_a, 0.0)
 
-    def _reports(self, boards: npt.NDArray[np.intp], time_s: float) -> list[BoardReport]:
+    def _reports(self, due: BoolArray, time_s: float) -> ReportBatch:
+        """Close the report windows of the ``due`` boards: their reports, and new windows."""
         p = self.params
-        n = self._periods[:, None].astype(np.float64)
-        with np.errstate(invalid='ignore', divide='ignore'):
-            seebeck = np.where(self._n_valid > 0, self._sum_v / self._n_valid, np.nan)
-            current = np.where(self._sum_absd > 0.0,
-                               np.sqrt(self._sum_i2d / self._sum_absd), 0.0)
-        duty = self._sum_d / n
-        hx_c = self._sum_hx_c / max(int(self._periods[p.thermocouple_board]), 1)
-        timed_out = time_s - self._last_cmd_s > p.command_timeout_s
-        reports = []
-        silent = self.silent(time_s)
-        for a in boards:
-            flags = BoardFlag.NONE
-            if self.watchdog_tripped[a]:
-                flags |= BoardFlag.WATCHDOG_TRIPPED
-            if not (self.enabled[a] and self.outputs_enabled):
-                flags |= BoardFlag.DISABLED
-            if timed_out[a]:
-                flags |= BoardFlag.COMMAND_TIMEOUT
-            if self._rejected[a]:
-                flags |= BoardFlag.COMMAND_REJECTED
-            sat = _mask(self._saturated[a])
-            opn = _mask(self._open[a])
-            ovc = _mask(self._overcurrent[a])
-            status = BoardStatus(
-                axis=int(a), counter=int(self._counter[a]),
-                flags=summary_flags(flags, sat, opn, ovc), saturated_mask=sat, open_mask=opn,
-                overcurrent_mask=ovc,
-                heat_exchanger_c=float(hx_c) if a == p.thermocouple_board else math.nan,
-                report_divider=int(self.report_divider[a]))
-            if not silent[a]:
-                reports.append(BoardReport(
-                    axis=int(a), counter=int(self._counter[a]), status=status,
-                    seebeck_v=tuple(seebeck[a].tolist()),
-                    current_a=tuple(np.minimum(current[a], 8.18).tolist()),
-                    duty=tuple(duty[a].tolist())))
-            self._counter[a] = (self._counter[a] + 1) % 16
-            self._rejected[a] = False
-            self._reset_window(int(a))
-        return reports
-
-    def _reset_window(self, a: int) -> None:
-        self._periods[a] = 0
-        self._sum_v[a] = 0.0
-        self._n_valid[a] = 0
-        self._sum_i2d[a] = 0.0
-        self._sum_absd[a] = 0.0
-        self._sum_d[a] = 0.0
-        self._saturated[a] = False
-        if a == self.params.thermocouple_board:
+        seebeck = np.divide(self._sum_v, self._n_valid, out=self.shape.full(math.nan),
+                            where=self._n_valid > 0)
+        current = np.sqrt(np.divide(self._sum_i2d, self._sum_absd, out=self.shape.full(0.0),
+                                    where=self._sum_absd > 0.0))
+        duty = self._sum_d / self._periods[:, None]
+        tb = p.thermocouple_board
+        hx_c = np.where(self._thermocouple_board,
+                        self._sum_hx_c / max(int(self._periods[tb]), 1), math.nan)
+        # Flags (docs/protocol.md, "Fault bits"): the sum of those whose condition holds.
+        masks = self._channel_faults @ self._ted_bits        # (3, axes)
+        conditions = self._flag_conditions                   # (7, axes), as _FLAG_VALUES
+        np.not_equal(masks, 0, out=conditions[:3])
+        conditions[3] = self.watchdog_tripped
+        np.logical_or(~self.enabled, not self.outputs_enabled, out=conditions[4])
+        np.greater(time_s - self._last_cmd_s, p.command_timeout_s, out=conditions[5])
+        conditions[6] = self._rejected
+        flags = _FLAG_VALUES @ conditions
+        # The reports of the due boards but the silent ones; a slice when that is all (the
+        # usual case: no copies). The batch gets arrays of its own, no views of the state.
+        sending = due & ~self.silent(time_s)
+        rows = (slice(None) if np.count_nonzero(sending) == self.shape.axes
+                else np.flatnonzero(sending))
+        batch = ReportBatch(
+            axis=self._axis_numbers[rows], counter=self._counter[rows].copy(),
+            flags=flags[rows], saturated_mask=masks[0, rows], open_mask=masks[1, rows],
+            overcurrent_mask=masks[2, rows], heat_exchanger_c=hx_c[rows],
+            report_divider=self.report_divider[rows].copy(), seebeck_v=seebeck[rows],
+            current_a=np.minimum(current[rows], 8.18), duty=duty[rows])
+        # New windows (the silent boards' too).
+        closing = slice(None) if np.count_nonzero(due) == self.shape.axes else due
+        self._counter[closing] = (self._counter[closing] + 1) % 16
+        for window in (self._rejected, self._periods, self._sum_v, self._n_valid,
+                       self._sum_i2d, self._sum_absd, self._sum_d, self._saturated):
+            window[closing] = 0
+        if due[tb]:
             self._sum_hx_c = 0.0
+        return batch
 
 
-def _mask(bits: BoolArray) -> int:
-    """Pack 8 booleans into a byte, bit i = TED i."""
-    return int(np.dot(bits.astype(np.int64), 1 << np.arange(bits.size)))
+#: Values of the STATUS flags in the row order of the conditions in _reports.
+_FLAG_VALUES = np.array([BoardFlag.ADC_SATURATED, BoardFlag.OPEN_TED, BoardFlag.OVER_CURRENT,
+                         BoardFlag.WATCHDOG_TRIPPED, BoardFlag.DISABLED,
+                         BoardFlag.COMMAND_TIMEOUT, BoardFlag.COMMAND_REJECTED],
+                        dtype=np.int64)

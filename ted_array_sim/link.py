@@ -10,6 +10,7 @@ through unchanged and in order.
 
 from __future__ import annotations
 
+import collections
 import heapq
 import itertools
 from dataclasses import dataclass
@@ -49,13 +50,22 @@ class LinkFaults:
 
 
 class FaultyLink:
-    """A seeded queue of frames with the configured faults applied."""
+    """A seeded queue of frames with the configured faults applied.
+
+    Frames leave in the order of (due time, submission). Without faults that is the order
+    they were submitted in, so while no fault is configured and nothing is delayed, frames
+    skip the priority queue: they wait in submission batches (the fast path, the same
+    order as the queue would give).
+    """
 
     def __init__(self, faults: LinkFaults | None = None, seed: int = 0) -> None:
         self.faults = faults or LinkFaults()
         self._rng = np.random.default_rng(np.random.SeedSequence([seed, 0x11C]))
         self._queue: list[tuple[float, int, Message]] = []
         self._order = itertools.count()
+        # Fast path: (time, frames) batches in submission order, with non-decreasing times;
+        # only ever used while the queue is empty.
+        self._batches: collections.deque[tuple[float, list[Message]]] = collections.deque()
         self.dropped = 0
         self.duplicated = 0
         self.reordered = 0
@@ -64,8 +74,14 @@ class FaultyLink:
     def submit(self, frames: list[Message], time_s: float) -> None:
         """Queue the frames sent at ``time_s``."""
         f = self.faults
+        active = f.active
+        if not active and not self._queue and (
+                not self._batches or self._batches[-1][0] <= time_s):
+            self._batches.append((time_s, list(frames)))
+            return
+        self._flush_batches()
         for msg in frames:
-            if not f.active:
+            if not active:
                 self._push(time_s, msg)
                 continue
             u = self._rng.random(4)
@@ -86,13 +102,23 @@ class FaultyLink:
 
     def due(self, time_s: float) -> list[Message]:
         """Return the frames whose time has come, in the order they reach the bus."""
-        out = []
+        out: list[Message] = []
+        batches = self._batches
+        while batches and batches[0][0] <= time_s:
+            out += batches.popleft()[1]
         while self._queue and self._queue[0][0] <= time_s:
             out.append(heapq.heappop(self._queue)[2])
         return out
 
     def _push(self, at_s: float, msg: Message) -> None:
         heapq.heappush(self._queue, (at_s, next(self._order), msg))
+
+    def _flush_batches(self) -> None:
+        """Move the fast path's batches into the queue (they are older than what follows)."""
+        while self._batches:
+            at_s, frames = self._batches.popleft()
+            for msg in frames:
+                self._push(at_s, msg)
 
 
 def _flip_bit(msg: Message, bit: int) -> Message:

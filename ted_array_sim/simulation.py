@@ -23,6 +23,7 @@ from ted_array_driver.protocol import (
     BoardReport,
     Codec,
     Profile,
+    ReportBatch,
 )
 from ted_array_sim.firmware import BoardFirmware, Fault, FirmwareParams
 from ted_array_sim.link import FaultyLink, LinkFaults
@@ -54,12 +55,21 @@ class Simulation:
                                       shape=self.shape)
         self.link = FaultyLink(link_faults, seed=seed)
         self.rejected_frames = 0
-        self.last_reports: list[BoardReport] = []
+        self._last_batch: ReportBatch | None = None
+        self._last_reports: list[BoardReport] | None = None
 
     @property
     def time_s(self) -> float:
         """Simulated time, s."""
         return self.plant.time_s
+
+    @property
+    def last_reports(self) -> list[BoardReport]:
+        """The reports sent in the last period in which any board sent one ([] before)."""
+        if self._last_reports is None:
+            batch = self._last_batch
+            self._last_reports = [] if batch is None else batch.to_reports()
+        return self._last_reports
 
     def deliver(self, msg: Message) -> None:
         """Hand one frame from the bus to the boards (invalid ones are rejected and counted)."""
@@ -75,14 +85,12 @@ class Simulation:
 
     def step(self) -> list[Message]:
         """Advance one PWM period; return the frames that reach the bus during it."""
-        reports = self.firmware.step()
+        batch = self.firmware.step_batch()
         now = self.plant.time_s
-        if reports:
-            self.last_reports = reports
-            frames: list[Message] = []
-            for report in reports:
-                frames.extend(self.codec.encode_report(report))
-            self.link.submit(frames, now)
+        if batch is not None and batch.size:
+            self._last_batch = batch
+            self._last_reports = None           # built from the batch when asked for
+            self.link.submit(self.codec.encode_reports(batch), now)
         return self.link.due(now)
 
     def run(self, seconds: float) -> list[Message]:

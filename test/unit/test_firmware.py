@@ -1,4 +1,5 @@
-"""The emulated boards: watchdog, command timeout, enables, protections, reports, faults."""
+"""The emulated boards: watchdog, command timeout, enables, protections, reports, faults;
+the link between them and the bus."""
 
 from __future__ import annotations
 
@@ -6,6 +7,9 @@ import math
 
 import numpy as np
 import pytest
+from can import Message
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from ted_array_driver.protocol import (
     BoardControl,
@@ -16,6 +20,7 @@ from ted_array_driver.protocol import (
     Profile,
 )
 from ted_array_sim.firmware import BoardFirmware, Fault
+from ted_array_sim.link import FaultyLink, LinkFaults
 from ted_array_sim.plant import Plant
 from ted_array_sim.simulation import Simulation
 
@@ -172,3 +177,131 @@ def test_a_silent_board_sends_nothing_but_keeps_running() -> None:
 def test_the_fd_profile_reports_every_sample() -> None:
     fw = armed(Profile.FD)
     assert len(feed(fw, 4)) == 4 * 12
+
+
+def test_the_sim_sends_exactly_the_frames_the_reference_encoder_makes_of_its_reports() -> None:
+    for profile in Profile:
+        sim = Simulation(seed=3, profile=profile)
+        codec = Codec(12, profile)
+        for a in range(12):
+            sim.deliver(codec.encode_board_control(a, True, True, 0))
+        sim.inject(Fault.SATURATED_ADC, 2, 5, 0.0, 0.0)        # NaN Seebeck, a mask, a flag
+        sim.inject(Fault.SILENT, 9, None, 0.0, 0.0)
+        sent = 0
+        for k in range(40):
+            sim.deliver(codec.encode_heartbeat(k, True))
+            for msg in codec.encode_duty_commands(np.full((12, 8), 0.4), counter=k):
+                sim.deliver(msg)
+            frames = sim.step()
+            if frames:
+                reference = [m for r in sim.last_reports for m in codec.encode_report(r)]
+                assert [(m.arbitration_id, m.is_fd, bytes(m.data)) for m in frames] == [
+                    (m.arbitration_id, m.is_fd, bytes(m.data)) for m in reference]
+                assert {r.axis for r in sim.last_reports} == set(range(12)) - {9}
+                sent += 1
+        assert sent == (40 if profile is Profile.FD else 10)
+
+
+def test_step_and_step_batch_report_the_same() -> None:
+    a, b = armed(), armed()
+    for fw in (a, b):
+        fw.inject(Fault.STUCK_ADC, 3, 1, 0.0, math.inf)
+    for _ in range(12):
+        for fw in (a, b):
+            t = fw.plant.time_s
+            fw.receive(HostHeartbeat(1, True), t)
+            for axis in range(12):
+                fw.receive(DutyCommand(axis, DUTY), t)
+        reports = a.step()
+        batch = b.step_batch()
+        assert (batch is None) == (not reports)
+        if batch is not None:
+            assert repr(batch.to_reports()) == repr(reports)
+            assert batch.seebeck_v.shape == (12, 8) and batch.axis.tolist() == list(range(12))
+
+
+def test_a_report_batch_keeps_its_values_while_the_boards_run_on() -> None:
+    for silent in (False, True):            # all boards report (slices), or some (indices)
+        fw = armed()
+        if silent:
+            fw.inject(Fault.SILENT, 4, None, 0.0, math.inf)
+        batch = None
+        while batch is None:
+            batch = fw.step_batch()
+        before = [np.array(field, copy=True) for field in batch]
+        feed(fw, 12)
+        for a in range(12):
+            fw.receive(BoardControl(a, True, True, 7), fw.plant.time_s)
+        feed(fw, 3)
+        for field, kept in zip(batch, before, strict=True):
+            np.testing.assert_array_equal(field, kept)
+
+
+def test_a_channel_fault_that_has_ended_no_longer_affects_the_readings() -> None:
+    fw = armed()
+    fw.inject(Fault.SATURATED_ADC, 1, 6, 0.0, 0.05)
+    fw.inject(Fault.STUCK_ADC, 0, 0, 0.0, 0.1)          # the later end decides
+    during = [r for r in feed(fw, 8) if r.axis in (0, 1)]
+    assert math.isnan(during[-1].seebeck_v[6]) and during[-1].status.saturated_mask == 1 << 6
+    stuck = {r.seebeck_v[0] for r in during if r.axis == 0}
+    assert len(stuck) == 1
+    feed(fw, 20)                                        # past both ends
+    after = [r for r in feed(fw, 40) if r.axis in (0, 1)]
+    assert not any(math.isnan(v) for r in after for v in r.seebeck_v)
+    assert all(r.status.saturated_mask == 0 for r in after)
+    assert len({r.seebeck_v[0] for r in after if r.axis == 0}) > 5
+
+
+def test_clearing_the_faults_ends_every_channel_fault_at_once() -> None:
+    fw = armed()
+    fw.inject(Fault.OPEN_TED, None, None, 0.0, math.inf)
+    feed(fw, 4)
+    fw.inject(Fault.NONE, None, None, 0.0, 0.0)
+    for a in range(12):
+        fw.receive(BoardControl(a, True, True, 0), fw.plant.time_s)   # clear the latches
+    report = feed(fw, 8)[-1]
+    assert report.status.open_mask == 0 and min(report.current_a) > 0.1
+
+
+# -- the link --------------------------------------------------------------------------------
+
+def _frames(count: int, first: int = 0) -> list[Message]:
+    return [Message(arbitration_id=first + i, is_extended_id=False, data=bytes([i]))
+            for i in range(count)]
+
+
+def test_the_link_without_faults_passes_frames_through_at_once_and_in_order() -> None:
+    link = FaultyLink(seed=1)
+    frames = _frames(72)
+    link.submit(frames, 0.01)
+    assert link.due(0.009) == []
+    assert link.due(0.01) == frames
+    assert link.due(1.0) == []
+    assert (link.dropped, link.duplicated, link.reordered, link.corrupted) == (0, 0, 0, 0)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 5), st.floats(-0.01, 0.02), st.booleans(),
+                          st.floats(0.0, 0.03)), max_size=12))
+def test_the_link_releases_frames_by_due_time_then_submission_with_or_without_latency(
+        ops: list[tuple[int, float, bool, float]]) -> None:
+    """Latency switched on and off between submissions (the fast path and the queue
+    alternate); frames leave in (submit time + latency, submission) order, as a sorted
+    reference says."""
+    link = FaultyLink(seed=2)
+    pending: list[tuple[float, int, Message]] = []
+    now = 0.0
+    order = 0
+    for count, dt, delayed, poll_dt in ops:
+        link.faults = LinkFaults(latency_s=0.01 if delayed else 0.0)
+        sent_s = now + dt                  # may be earlier than the last submission
+        frames = _frames(count, order)
+        link.submit(frames, sent_s)
+        for msg in frames:
+            pending.append((sent_s + link.faults.latency_s, order, msg))
+            order += 1
+        now += poll_dt
+        expected = sorted(p for p in pending if p[0] <= now)
+        pending = [p for p in pending if p[0] > now]
+        assert link.due(now) == [msg for _at, _order, msg in expected]
+    assert link.due(math.inf) == [msg for _at, _order, msg in sorted(pending)]
