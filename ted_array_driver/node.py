@@ -471,6 +471,11 @@ class DriverNode(Node):
         state: CycleState | None = None
         while True:
             state = await self._next_cycle()
+            if any(int(state.goal[a]) != c for a, c in zip(axes, counts, strict=True)):
+                # A cycle computed before the goal was set (or after another client changed
+                # it): not evidence either way.
+                if handle.is_active and time.monotonic() - started < timeout:
+                    continue
             elapsed = time.monotonic() - started
             reached_counts = [int(state.hot_segments[a]) for a in axes]
             result.hot_segments = reached_counts
