@@ -27,6 +27,7 @@ setup(
             'driver = ted_array_driver.node:main',
             'sim = ted_array_sim.node:main',
             'record = ted_array_driver.record:main',
+            'calibrate = ted_array_driver.calibrate:main',
         ],
     },
 )

@@ -14,16 +14,27 @@ Pure (numpy, PyYAML); no ROS, no logging. Schema ``ted_array_calibration/1``::
     parameters:                # nested lists: one row per axis, one column per segment
       b_ss_c_per_v:  [[...], ...]   # eq. 5 Seebeck gain, degC/V, finite, > 0
       d_ss_c_per_a2: [[...], ...]   # eq. 5 Joule gain, degC/A^2, finite, >= 0
+      e_ss_c_per_w:  [[...], ...]   # eq. 5 Peltier-work gain (R_HE), degC/W, finite, >= 0;
+                                    # optional: absent means 0 (the seed's eq. 5)
       b0_c_per_v:    [[...], ...]   # eq. 23, degC/V, finite
       b1_c_per_v:    [[...], ...]   # eq. 23, degC/V, finite; 0 < (b0 + b1) / b_ss < 1
-    quality:                   # optional; all seven keys, same nested lists
+    quality:                   # optional; the seven keys, plus one optional, same lists
       static_r2:       [[...]]  # eq. 5 fit on the steady samples (.nan: not fitted)
       static_rms_c:    [[...]]  # degC
       static_samples:  [[...]]  # steady samples used (integers)
+      peltier_term:    [[...]]  # fitted | off | not_separable | constrained (how e_ss was
+                                # obtained, identification.PeltierTerm); optional: absent
+                                # means off where e_ss is 0, fitted elsewhere
       dynamic_r2:      [[...]]  # R^2 of the one-step increments of eq. 23
       dynamic_rms_c:   [[...]]  # degC, eq. 23 run open-loop on V_S against the reference
       dynamic_samples: [[...]]  # consecutive sample pairs used (integers)
       method:          [[...]]  # equation_error | output_error | fallback
+
+Q = i * duty * V_S, the Peltier work's input (see :mod:`ted_array_driver.estimation`), came
+after the first files: files without ``e_ss_c_per_w`` (and ``peltier_term``) still load, as
+the seed's model. :meth:`Calibration.save` always writes both. The format name stays
+``ted_array_calibration/1``: old files are valid new files; a new file with e_ss is refused by
+older software (unknown key), which could not apply the term.
 
 :meth:`Calibration.load` raises :class:`CalibrationError` for a missing, unreadable or
 corrupt file, a wrong format or shape, NaN or infinite parameters and unstable dynamics;
@@ -51,7 +62,7 @@ from ted_array_driver import __version__
 from ted_array_driver.errors import CalibrationError
 from ted_array_driver.estimation import SEED_ESTIMATION_RATE_HZ, EstimatorParams, seed_params
 from ted_array_driver.geometry import DEFAULT_SHAPE, ArrayShape
-from ted_array_driver.identification import FitMethod, Identification
+from ted_array_driver.identification import FitMethod, Identification, PeltierTerm
 
 FORMAT = 'ted_array_calibration/1'
 SEED_SOURCE = 'seed defaults'
@@ -60,14 +71,22 @@ FloatArray = npt.NDArray[np.float64]
 CountArray = npt.NDArray[np.int64]
 CodeArray = npt.NDArray[np.uint8]
 
-_PARAMETER_KEYS = ('b_ss_c_per_v', 'd_ss_c_per_a2', 'b0_c_per_v', 'b1_c_per_v')
+_PARAMETER_KEYS = ('b_ss_c_per_v', 'd_ss_c_per_a2', 'e_ss_c_per_w', 'b0_c_per_v', 'b1_c_per_v')
+_OPTIONAL_PARAMETERS = ('e_ss_c_per_w',)
 _FLOAT_QUALITY = ('static_r2', 'static_rms_c', 'dynamic_r2', 'dynamic_rms_c')
 _COUNT_QUALITY = ('static_samples', 'dynamic_samples')
-_QUALITY_KEYS = ('static_r2', 'static_rms_c', 'static_samples', 'dynamic_r2', 'dynamic_rms_c',
-                 'dynamic_samples', 'method')
+_QUALITY_KEYS = ('static_r2', 'static_rms_c', 'static_samples', 'peltier_term', 'dynamic_r2',
+                 'dynamic_rms_c', 'dynamic_samples', 'method')
+_OPTIONAL_QUALITY = ('peltier_term',)
 _TOP_KEYS = ('format', 'axes', 'segments_per_axis', 'rate_hz', 'provenance', 'parameters',
              'quality')
 _METHOD_NAMES = {method: method.name.lower() for method in FitMethod}
+_PELTIER_NAMES = {term: term.name.lower() for term in PeltierTerm}
+
+
+def _peltier_from_params(e_ss_c_per_w: FloatArray) -> CodeArray:
+    """Return the PeltierTerm codes a file without them implies: off at 0, fitted elsewhere."""
+    return np.where(e_ss_c_per_w == 0.0, PeltierTerm.OFF, PeltierTerm.FITTED).astype(np.uint8)
 
 
 def now_iso() -> str:
@@ -118,6 +137,8 @@ class CalibrationQuality:
         dynamic_rms_c: RMS error of eq. 23 run open-loop on V_S, degC.
         dynamic_samples: consecutive sample pairs used, int64.
         method: :class:`~ted_array_driver.identification.FitMethod` codes, uint8.
+        peltier_term: :class:`~ted_array_driver.identification.PeltierTerm` codes, uint8:
+            how e_ss was obtained (OFF for fallback segments whose e_ss is 0).
 
     """
 
@@ -128,6 +149,7 @@ class CalibrationQuality:
     dynamic_rms_c: FloatArray
     dynamic_samples: CountArray
     method: CodeArray
+    peltier_term: CodeArray
 
     def __post_init__(self) -> None:
         shapes = {np.shape(getattr(self, name)) for name in _QUALITY_KEYS}
@@ -144,6 +166,10 @@ class CalibrationQuality:
         if not np.all(np.isin(method, [int(m) for m in FitMethod])):
             raise CalibrationError('quality method holds an unknown code')
         object.__setattr__(self, 'method', method)
+        term = np.array(self.peltier_term, dtype=np.uint8)
+        if not np.all(np.isin(term, [int(t) for t in PeltierTerm])):
+            raise CalibrationError('quality peltier_term holds an unknown code')
+        object.__setattr__(self, 'peltier_term', term)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -195,9 +221,10 @@ class Calibration:
                             created: str | None = None) -> Calibration:
         """Build a calibration from :func:`~ted_array_driver.identification.identify`.
 
-        A segment that either fit failed for takes all four parameters from ``fallback``
-        (converted to the identification's rate; method FALLBACK, quality NaN). Without a
-        fallback any failure raises CalibrationError naming the segments.
+        A segment that either fit failed for takes all five parameters from ``fallback``
+        (converted to the identification's rate; method FALLBACK, quality NaN, peltier_term
+        OFF where the fallback's e_ss is 0, else FITTED). Without a fallback any failure
+        raises CalibrationError naming the segments.
         """
         static, dynamic = identification.static, identification.dynamic
         failed = ~(static.ok & dynamic.ok)
@@ -208,17 +235,18 @@ class Calibration:
                 + '\n  '.join(lines))
         rate_hz = identification.rate_hz
         fitted = [static.b_ss_c_per_v, static.d_ss_c_per_a2, dynamic.b0_c_per_v,
-                  dynamic.b1_c_per_v]
+                  dynamic.b1_c_per_v, static.e_ss_c_per_w]
         if fallback is not None:
             if fallback.shape != failed.shape:
                 raise CalibrationError(
                     f'fallback shape {fallback.shape} does not match {failed.shape}')
             other = fallback.at_rate(rate_hz)
             backup = (other.b_ss_c_per_v, other.d_ss_c_per_a2, other.b0_c_per_v,
-                      other.b1_c_per_v)
+                      other.b1_c_per_v, other.e_ss_c_per_w)
             fitted = [np.where(failed, b, f) for f, b in zip(fitted, backup, strict=True)]
         params = EstimatorParams(b_ss_c_per_v=fitted[0], d_ss_c_per_a2=fitted[1],
-                                 b0_c_per_v=fitted[2], b1_c_per_v=fitted[3], rate_hz=rate_hz)
+                                 b0_c_per_v=fitted[2], b1_c_per_v=fitted[3], rate_hz=rate_hz,
+                                 e_ss_c_per_w=fitted[4])
         nan = np.where(failed, np.nan, 1.0)
         zero = np.where(failed, 0, 1)
         quality = CalibrationQuality(
@@ -226,7 +254,9 @@ class Calibration:
             static_samples=static.samples * zero, dynamic_r2=dynamic.increment_r2 * nan,
             dynamic_rms_c=dynamic.simulation_rms_c * nan,
             dynamic_samples=dynamic.samples * zero,
-            method=np.where(failed, FitMethod.FALLBACK, dynamic.method).astype(np.uint8))
+            method=np.where(failed, FitMethod.FALLBACK, dynamic.method).astype(np.uint8),
+            peltier_term=np.where(failed, _peltier_from_params(params.e_ss_c_per_w),
+                                  static.peltier_term).astype(np.uint8))
         return cls(params, Provenance(source, created or now_iso(), __version__), quality)
 
     def at_rate(self, rate_hz: float) -> Calibration:
@@ -258,6 +288,8 @@ class Calibration:
                                        for key in _FLOAT_QUALITY + _COUNT_QUALITY}
             quality['method'] = [[_METHOD_NAMES[FitMethod(int(c))] for c in row]
                                  for row in q.method]
+            quality['peltier_term'] = [[_PELTIER_NAMES[PeltierTerm(int(c))] for c in row]
+                                       for row in q.peltier_term]
             document['quality'] = {key: quality[key] for key in _QUALITY_KEYS}
         return document
 
@@ -294,13 +326,14 @@ class Calibration:
             created = created.isoformat()
         provenance = Provenance(provenance_doc['source'], created,
                                 provenance_doc['software_version'])
-        parameters = _mapping('parameters', document['parameters'], _PARAMETER_KEYS)
+        parameters = _mapping('parameters', document['parameters'], _PARAMETER_KEYS,
+                              _OPTIONAL_PARAMETERS)
         arrays = {key: _grid(f'parameters.{key}', parameters[key], shape) for key in
-                  _PARAMETER_KEYS}
-        params = EstimatorParams(**arrays, rate_hz=rate_hz)
+                  _PARAMETER_KEYS if key in parameters}
+        params = EstimatorParams(**arrays, rate_hz=rate_hz)   # no e_ss: 0, the seed's eq. 5
         quality = None
         if document.get('quality') is not None:
-            q = _mapping('quality', document['quality'], _QUALITY_KEYS)
+            q = _mapping('quality', document['quality'], _QUALITY_KEYS, _OPTIONAL_QUALITY)
             values: dict[str, Any] = {
                 key: _grid(f'quality.{key}', q[key], shape) for key in _FLOAT_QUALITY}
             for key in _COUNT_QUALITY:
@@ -308,7 +341,10 @@ class Calibration:
                 if not np.all(np.isfinite(counts) & (counts == np.round(counts))):
                     raise CalibrationError(f'quality.{key} must hold integers')
                 values[key] = counts.astype(np.int64)
-            values['method'] = _method_grid(q['method'], shape)
+            values['method'] = _code_grid('quality.method', q['method'], _METHOD_NAMES, shape)
+            values['peltier_term'] = (
+                _code_grid('quality.peltier_term', q['peltier_term'], _PELTIER_NAMES, shape)
+                if 'peltier_term' in q else _peltier_from_params(params.e_ss_c_per_w))
             quality = CalibrationQuality(**values)
         return cls(params, provenance, quality)
 
@@ -371,14 +407,16 @@ def _number(name: str, value: Any) -> float:
     return float(value)
 
 
-def _mapping(name: str, value: Any, keys: tuple[str, ...]) -> Mapping[str, Any]:
+def _mapping(name: str, value: Any, keys: tuple[str, ...],
+             optional: tuple[str, ...] = ()) -> Mapping[str, Any]:
     if not isinstance(value, Mapping):
         raise CalibrationError(f'{name} must be a mapping')
     unknown = sorted(str(k) for k in set(value) - set(keys))
-    missing = [k for k in keys if k not in value]
+    missing = [k for k in keys if k not in value and k not in optional]
     if unknown or missing:
+        described = ', '.join(f'{k} (optional)' if k in optional else k for k in keys)
         raise CalibrationError(
-            f'{name} must have exactly the keys {", ".join(keys)}'
+            f'{name} must have exactly the keys {described}'
             + (f'; unknown: {", ".join(unknown)}' if unknown else '')
             + (f'; missing: {", ".join(missing)}' if missing else ''))
     return value
@@ -403,11 +441,11 @@ def _grid(name: str, value: Any, shape: ArrayShape) -> FloatArray:
     return np.array(rows, dtype=np.float64)
 
 
-def _method_grid(value: Any, shape: ArrayShape) -> CodeArray:
-    codes = {text: int(method) for method, text in _METHOD_NAMES.items()}
-    rows = _rows('quality.method', value, shape)
+def _code_grid(name: str, value: Any, names: Mapping[FitMethod, str] | Mapping[PeltierTerm, str],
+               shape: ArrayShape) -> CodeArray:
+    codes = {text: int(code) for code, text in names.items()}
+    rows = _rows(name, value, shape)
     try:
         return np.array([[codes[item] for item in row] for row in rows], dtype=np.uint8)
     except (KeyError, TypeError) as exc:
-        raise CalibrationError(
-            f'quality.method must hold {", ".join(codes)}; found {exc}') from exc
+        raise CalibrationError(f'{name} must hold {", ".join(codes)}; found {exc}') from exc

@@ -122,7 +122,8 @@ class CycleState:
 
     time_s: receive time of the cycle's readings. Per segment: temperature_c (dynamic
     estimate), static_temperature_c, setpoint_c, seebeck_v, current_a, duty (sent), applied
-    duty (as the boards report it), joule_a2, valid (reading usable), phase, segment_fault.
+    duty (as the boards report it), joule_a2 (P), peltier_w (Q), valid (reading usable),
+    phase, segment_fault.
     Per axis: goal, hot_segments, board_status, reached, reachable. excitation_step: cycles
     of the calibration program played so far, -1 when none runs.
     """
@@ -141,6 +142,7 @@ class CycleState:
     duty: FloatArray
     applied_duty: FloatArray
     joule_a2: FloatArray
+    peltier_w: FloatArray
     valid: BoolArray
     phase: npt.NDArray[np.uint8]
     segment_fault: npt.NDArray[np.uint8]
@@ -150,6 +152,24 @@ class CycleState:
     reached: BoolArray
     reachable: BoolArray
     excitation_step: int = -1
+
+
+@dataclass(frozen=True, eq=False)
+class Readings:
+    """One estimation cycle's readings of every board, arrays (axes, segments).
+
+    time_s: receive time. seebeck_v: V_S (NaN = invalid). joule_a2: P = i^2 |duty|, A^2.
+    peltier_w: Q = i duty V_S, W. duty: applied signed duty. current_a: drive current
+    (RMS over the driven time), A. valid: reading usable.
+    """
+
+    time_s: float
+    seebeck_v: FloatArray
+    joule_a2: FloatArray
+    peltier_w: FloatArray
+    duty: FloatArray
+    current_a: FloatArray
+    valid: BoolArray
 
 
 @dataclass(frozen=True, eq=False)
@@ -223,11 +243,11 @@ class ArrayDriver:
         self._channel_fault = np.zeros(shape, dtype=np.uint8)
         self._prev_seebeck = self.shape.full(math.nan)
         self._same_count = np.zeros(shape, dtype=np.int64)
-        self._ready: list[tuple[float, FloatArray, FloatArray, FloatArray, BoolArray,
-                                FloatArray]] = []
+        self._ready: list[Readings] = []
         self._rearm_s = np.full(axes, -math.inf)
         self._control_s = -math.inf
         self._heartbeat_counter = 0
+        self._last_cycle_s = now_s
         self._excitation: ExcitationProgram | None = None
         self._excitation_step = 0
 
@@ -415,19 +435,24 @@ class ArrayDriver:
         self._same_count = np.where(same, self._same_count + 1, 0)
         np.copyto(self._prev_seebeck, self._seebeck, where=self._have[:, None])
         valid = self._report_valid.copy()
+        with np.errstate(invalid='ignore'):
+            # The Peltier work Q = i duty V_S (W) the TED does against its Seebeck EMF.
+            peltier = self._current * self._duty_applied * self._seebeck
         if self.decimator is None:
             with np.errstate(invalid='ignore'):
                 joule = self._current * self._current * np.abs(self._duty_applied)
-            self._ready.append((self._sub_time_s, self._seebeck.copy(), joule,
-                                self._duty_applied.copy(), valid, self._current.copy()))
+            self._ready.append(Readings(
+                self._sub_time_s, self._seebeck.copy(), joule, peltier,
+                self._duty_applied.copy(), self._current.copy(), valid))
         else:
             window = self.decimator.push(self._seebeck, self._current, self._duty_applied,
                                          valid)
             if window is not None:
                 with np.errstate(invalid='ignore', divide='ignore'):
                     current = np.sqrt(window.joule_a2 / np.abs(window.duty))
-                self._ready.append((self._sub_time_s, window.seebeck_v, window.joule_a2,
-                                    window.duty, window.valid, np.nan_to_num(current)))
+                self._ready.append(Readings(
+                    self._sub_time_s, window.seebeck_v, window.joule_a2, window.peltier_w,
+                    window.duty, np.nan_to_num(current), window.valid))
         self._have[:] = False
         self._sub_started_s = math.inf
 
@@ -447,7 +472,14 @@ class ArrayDriver:
                 or now_s - self._sub_started_s > 0.5 * self.report_period_s):
             self.counters.late_cycles += int(not np.all(self._have | self.stale))
             self._close_subcycle()
-        results = [self._run_cycle(*ready) for ready in self._ready]
+        if (not self._ready and self.stale.all()
+                and now_s - self._last_cycle_s >= self.report_period_s * self.host_factor):
+            # No board is talking: keep cycling on empty readings, so that the state (every
+            # board stale, zero duty) is still published and every output stays commanded off.
+            nan = self.shape.full(math.nan)
+            self._ready.append(Readings(now_s, nan, nan, nan, nan, nan,
+                                        np.zeros(self.shape.shape, dtype=bool)))
+        results = [self._run_cycle(readings) for readings in self._ready]
         self._ready.clear()
         return results
 
@@ -458,17 +490,21 @@ class ArrayDriver:
             return math.nan
         return self._hx_c
 
-    def _run_cycle(self, time_s: float, seebeck: FloatArray, joule: FloatArray,
-                   applied: FloatArray, valid: BoolArray, current: FloatArray) -> CycleResult:
+    def _run_cycle(self, readings: Readings) -> CycleResult:
         cfg = self.config
+        time_s, seebeck, joule, valid = (readings.time_s, readings.seebeck_v,
+                                         readings.joule_a2, readings.valid)
+        self._last_cycle_s = time_s
         self._cycle += 1
         self.counters.cycles += 1
         dt_s = 1.0 / cfg.estimation_rate_hz
         hx_c = self._heat_exchanger(time_s)
         stuck = self._same_count >= STUCK_REPORTS
-        estimate = self.estimator.step(hx_c, joule, seebeck, valid & ~stuck)
+        estimate = self.estimator.step(hx_c, joule, seebeck, valid & ~stuck,
+                                       peltier_w=readings.peltier_w)
         dynamic_c = estimate.temp_c.copy()
-        static_c = static_estimate(hx_c, joule, seebeck, self.params)
+        static_c = static_estimate(hx_c, joule, seebeck, self.params,
+                                   peltier_w=readings.peltier_w)
         static_c[~valid | stuck] = math.nan
 
         fault = self._channel_fault.copy()
@@ -514,7 +550,8 @@ class ArrayDriver:
             cycle=self._cycle, time_s=time_s, enabled=self.enabled, feedback=cfg.feedback,
             rate_hz=cfg.estimation_rate_hz, heat_exchanger_c=hx_c, temperature_c=dynamic_c,
             static_temperature_c=static_c, setpoint_c=setpoint, seebeck_v=seebeck,
-            current_a=current, duty=duty, applied_duty=applied, joule_a2=joule, valid=valid,
+            current_a=readings.current_a, duty=duty, applied_duty=readings.duty,
+            joule_a2=joule, peltier_w=readings.peltier_w, valid=valid,
             phase=phase, segment_fault=fault, goal=self.planner.goal.copy(),
             hot_segments=plan.hot_segments, board_status=board.astype(np.uint8),
             reached=plan.reached, reachable=plan.reachable,

@@ -6,37 +6,55 @@ Pure numpy; no ROS, no logging. Every per-segment array has shape ``(axes, segme
 
 Models
 ------
-Static, eq. 5 (with eq. 6)::
+Static, eq. 5 (with eq. 6) completed by the Peltier work::
 
-    T_SMA = T_C + d_ss * P + b_ss * V_S,        P = i**2 * |duty|   (A**2)
+    T_SMA = T_C + d_ss * P + e_ss * Q + b_ss * V_S
+    P = i**2 * |duty|   (A**2),    Q = i * duty * V_S   (W)
 
-Dynamic, eq. 21 constrained by eq. 22, i.e. eq. 23, at the estimation rate::
+i is the drive current magnitude (A, as the boards report it), duty the signed applied duty
+(-1..1, positive heats), V_S the signed Seebeck voltage. Eq. 4 counts only the Joule heat
+``i^2 R_TED |duty|`` as the heat the TED sends into the heat exchanger; at steady state, with
+the SMA side insulated, *all* of the electrical input ``i^2 R_TED |duty| + i duty V_S`` (the
+Joule heat plus the work done against the Seebeck EMF) flows through R_HE, so
+``d_ss = R_HE R_TED`` and ``e_ss = R_HE``. Q >= 0 whenever the TED pumps (heating: duty > 0,
+V_S > 0; cooling: both < 0). ``e_ss = 0`` is the seed's eq. 5 exactly (the seed defaults).
 
-    T_t = a1 * T_{t-1} + c0 * T_C,t + d0 * P_t + b0 * V_S,t + b1 * V_S,t-1
-    a1 = 1 - (b0 + b1) / b_ss,   c0 = 1 - a1,   d0 = c0 * d_ss
+Dynamic, eq. 21 constrained by eq. 22, i.e. eq. 23, at the estimation rate, with the
+steady-state input ``u = T_C + d_ss P + e_ss Q`` in place of ``T_C + d_ss P`` (Q is heat
+into the plate through R_HE, exactly like the Joule heat: the same pole)::
+
+    T_t = a1 * T_{t-1} + c0 * T_C,t + d0 * P_t + e0 * Q_t + b0 * V_S,t + b1 * V_S,t-1
+    a1 = 1 - (b0 + b1) / b_ss,   c0 = 1 - a1,   d0 = c0 * d_ss,   e0 = c0 * e_ss
 
 The continuous model behind it, eq. 20, with time constant ``tau = R_HE * C_b`` and the
 gradient shape factor ``alpha`` (eq. 15)::
 
-    T_SMA(s) = [T_C + d_ss * P + ((1 - alpha) * tau * s + 1) * b_ss * V_S] / (tau * s + 1)
+    T_SMA(s) = [T_C + d_ss * P + e_ss * Q + ((1 - alpha) * tau * s + 1) * b_ss * V_S]
+               / (tau * s + 1)
 
 is discretised step-invariantly (zero-order hold) on the V_S path, which gives::
 
     a1 = exp(-dt / tau),   b0 = b_ss * (1 - alpha),   b1 = b_ss * (alpha - a1)
 
 so ``b0 + b1 = b_ss * (1 - a1)`` (eq. 22) and a step in V_S is reproduced exactly at every
-sample time, at any rate. T_C and P enter at ``t`` as in eq. 21: that is exact when ``P_t``
-is the mean over the window ``(t - dt, t]``, which is what :class:`Decimator` produces.
-:meth:`EstimatorParams.at_rate` uses the same relations to re-express a calibration at
-another rate.
+sample time, at any rate. T_C, P and Q enter at ``t`` as in eq. 21: that is exact when
+``P_t`` and ``Q_t`` are the means over the window ``(t - dt, t]``, which is what
+:class:`Decimator` produces. :meth:`EstimatorParams.at_rate` uses the same relations to
+re-express a calibration at another rate; b_ss, d_ss and e_ss do not depend on the rate.
+
+Q is required by every entry point, never defaulted (a keyword-only ``peltier_w`` of the
+functions and methods, a field of :class:`Measurement`): a forgotten Q would silently drop up
+to ``e_ss * 1.5 W`` (~13 degC) from the estimate, and keyword-only it cannot be bound by
+mistake to a positional argument of a call written for the two-input API.
 
 Invalid samples
 ---------------
-A sample of a segment is usable when its ``valid`` flag is set and V_S, P and T_C are finite.
-A segment that misses samples is propagated by eq. 23 with its last usable V_S held (status
+A sample of a segment is usable when its ``valid`` flag is set and V_S, P, Q and T_C are
+finite. A segment that misses samples is propagated by eq. 23 with its last usable V_S held (status
 ``HELD``, ``hold_steps`` counting the missed samples) for at most ``max_hold_s``; beyond, its
 estimate is NaN (status ``INVALID``). The next usable sample re-initialises it from the static
-estimate. A NaN T_C makes every segment's sample unusable. Never-initialised segments are
+estimate. A NaN P or Q makes the sample unusable and the last finite P or Q is used in its
+place. A NaN T_C makes every segment's sample unusable. Never-initialised segments are
 ``INVALID``.
 """
 
@@ -63,6 +81,8 @@ ArrayOrScalar = Union[float, FloatArray]
 SEED_B_SS_C_PER_V = 98.4
 #: Steady-state Joule-heat gain of the seed's TEDs, degC/A^2 (seed, sec. 4).
 SEED_D_SS_C_PER_A2 = 7.37
+#: Steady-state Peltier-work gain of the seed's model, degC/W: eq. 4 neglects the term.
+SEED_E_SS_C_PER_W = 0.0
 #: Observed response time of a TED segment, s (seed, sec. 3.2: "approximately 3 seconds").
 SEED_TIME_CONSTANT_S = 3.0
 #: Gradient shape factor of eq. 15; the seed gives none, 0.5 is a linear profile's midpoint.
@@ -120,9 +140,13 @@ class EstimatorParams:
     """Per-segment parameters of eq. 5 and eq. 23 at one estimation rate.
 
     Every array has shape (axes, segments_per_axis) and is stored read-only. Construction
-    validates shapes, finiteness, ``b_ss > 0``, ``d_ss >= 0`` and stability ``0 < a1 < 1``
-    and raises :class:`CalibrationError` naming the offending segments. Equality is identity
-    (the fields are arrays); compare the arrays.
+    validates shapes, finiteness, ``b_ss > 0``, ``d_ss >= 0``, ``e_ss >= 0`` and stability
+    ``0 < a1 < 1`` and raises :class:`CalibrationError` naming the offending segments.
+    Equality is identity (the fields are arrays); compare the arrays.
+
+    ``e_ss`` is a thermal resistance (R_HE), so it is held >= 0 like d_ss: a negative value
+    would make the TED create heat. It may be given as a scalar, taken for every segment;
+    the default 0 is the seed's model (eq. 5 and eq. 23 without the Peltier term).
 
     Attributes:
         b_ss_c_per_v: steady-state Seebeck gain b_ss, degC/V (eq. 5).
@@ -130,9 +154,11 @@ class EstimatorParams:
         b0_c_per_v: eq. 23 coefficient of V_S,t, degC/V.
         b1_c_per_v: eq. 23 coefficient of V_S,t-1, degC/V.
         rate_hz: estimation rate the coefficients b0, b1 belong to, Hz.
+        e_ss_c_per_w: steady-state Peltier-work gain e_ss (= R_HE), degC/W (module docstring).
         a1: derived pole of eq. 21, 1 - (b0 + b1) / b_ss (eq. 22).
         c0: derived T_C coefficient of eq. 21, 1 - a1 (eq. 22).
         d0_c_per_a2: derived P coefficient of eq. 21, c0 * d_ss, degC/A^2 (eq. 22).
+        e0_c_per_w: derived Q coefficient of eq. 21, c0 * e_ss, degC/W.
 
     """
 
@@ -141,13 +167,22 @@ class EstimatorParams:
     b0_c_per_v: FloatArray
     b1_c_per_v: FloatArray
     rate_hz: float
+    e_ss_c_per_w: FloatArray = field(default_factory=lambda: np.zeros(()))
     a1: FloatArray = field(init=False, repr=False)
     c0: FloatArray = field(init=False, repr=False)
     d0_c_per_a2: FloatArray = field(init=False, repr=False)
+    e0_c_per_w: FloatArray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         names = ('b_ss_c_per_v', 'd_ss_c_per_a2', 'b0_c_per_v', 'b1_c_per_v')
         arrays = {name: _parameter_array(name, getattr(self, name)) for name in names}
+        e_ss = self.e_ss_c_per_w
+        if np.ndim(e_ss) == 0:   # one value for every segment (the default 0: the seed's)
+            try:
+                e_ss = np.full(arrays['b_ss_c_per_v'].shape, e_ss, dtype=np.float64)
+            except (TypeError, ValueError) as exc:
+                raise CalibrationError(f'e_ss_c_per_w is not a number: {exc}') from exc
+        arrays['e_ss_c_per_w'] = _parameter_array('e_ss_c_per_w', e_ss)
         shapes = {array.shape for array in arrays.values()}
         if len(shapes) != 1:
             raise CalibrationError(
@@ -159,10 +194,13 @@ class EstimatorParams:
             raise CalibrationError(f'parameter arrays: {exc}') from exc
         object.__setattr__(self, 'rate_hz', _check_rate(self.rate_hz))
         b_ss, d_ss = arrays['b_ss_c_per_v'], arrays['d_ss_c_per_a2']
+        e_ss = arrays['e_ss_c_per_w']
         if np.any(b_ss <= 0.0):
             raise CalibrationError(f'b_ss_c_per_v must be > 0 at {_segment_list(b_ss <= 0.0)}')
         if np.any(d_ss < 0.0):
             raise CalibrationError(f'd_ss_c_per_a2 must be >= 0 at {_segment_list(d_ss < 0.0)}')
+        if np.any(e_ss < 0.0):
+            raise CalibrationError(f'e_ss_c_per_w must be >= 0 at {_segment_list(e_ss < 0.0)}')
         a1 = 1.0 - (arrays['b0_c_per_v'] + arrays['b1_c_per_v']) / b_ss
         unstable = ~((a1 > 0.0) & (a1 < 1.0))
         if np.any(unstable):
@@ -171,7 +209,8 @@ class EstimatorParams:
                 f'(0 < a1 < 1, eq. 22) at {_segment_list(unstable)}')
         c0 = 1.0 - a1
         d0 = c0 * d_ss
-        for name, array in (('a1', a1), ('c0', c0), ('d0_c_per_a2', d0)):
+        e0 = c0 * e_ss
+        for name, array in (('a1', a1), ('c0', c0), ('d0_c_per_a2', d0), ('e0_c_per_w', e0)):
             array.flags.writeable = False
             object.__setattr__(self, name, array)
         for name, array in arrays.items():
@@ -206,7 +245,7 @@ class EstimatorParams:
         """Re-express these parameters at another estimation rate through eq. 20.
 
         Recovers tau from a1 and alpha from b0 / b_ss, then re-discretises (see the module
-        docstring). b_ss and d_ss do not depend on the rate. Returns ``self`` for the same
+        docstring). b_ss, d_ss and e_ss do not depend on the rate. Returns ``self`` for the same
         rate. Raises CalibrationError where the coefficients are not consistent with the
         continuous model (a1 outside (0, 1)).
         """
@@ -218,23 +257,25 @@ class EstimatorParams:
             raise CalibrationError(
                 f'cannot convert to {rate_hz:g} Hz: a1 outside (0, 1) at {_segment_list(bad)}')
         return discretise(self.b_ss_c_per_v, self.d_ss_c_per_a2, self.time_constant_s,
-                          self.alpha, rate_hz, self.array_shape)
+                          self.alpha, rate_hz, self.array_shape, e_ss_c_per_w=self.e_ss_c_per_w)
 
 
 def discretise(b_ss_c_per_v: npt.ArrayLike, d_ss_c_per_a2: npt.ArrayLike,
                time_constant_s: npt.ArrayLike, alpha: npt.ArrayLike, rate_hz: float,
-               shape: ArrayShape = DEFAULT_SHAPE) -> EstimatorParams:
+               shape: ArrayShape = DEFAULT_SHAPE, *,
+               e_ss_c_per_w: npt.ArrayLike = SEED_E_SS_C_PER_W) -> EstimatorParams:
     """Build eq. 23 parameters from the continuous model of eq. 20.
 
     Every argument is a scalar or an array broadcastable to ``shape.shape``; ``time_constant_s``
     (tau, s) must be > 0. ``a1 = exp(-dt / tau)``, ``b0 = b_ss (1 - alpha)``,
-    ``b1 = b_ss (alpha - a1)``: the zero-order-hold discretisation of the V_S path.
+    ``b1 = b_ss (alpha - a1)``: the zero-order-hold discretisation of the V_S path. d_ss and
+    e_ss (default 0, the seed's model) pass through unchanged.
     """
     rate_hz = _check_rate(rate_hz)
     try:
-        b_ss, d_ss, tau, alpha_ = (
+        b_ss, d_ss, tau, alpha_, e_ss = (
             np.broadcast_to(np.asarray(v, dtype=np.float64), shape.shape)
-            for v in (b_ss_c_per_v, d_ss_c_per_a2, time_constant_s, alpha))
+            for v in (b_ss_c_per_v, d_ss_c_per_a2, time_constant_s, alpha, e_ss_c_per_w))
     except ValueError as exc:
         raise CalibrationError(f'continuous parameters do not fit shape {shape.shape}: {exc}'
                                ) from exc
@@ -244,7 +285,7 @@ def discretise(b_ss_c_per_v: npt.ArrayLike, d_ss_c_per_a2: npt.ArrayLike,
     a1 = np.exp(-1.0 / (rate_hz * tau))
     return EstimatorParams(
         b_ss_c_per_v=b_ss, d_ss_c_per_a2=d_ss, b0_c_per_v=b_ss * (1.0 - alpha_),
-        b1_c_per_v=b_ss * (alpha_ - a1), rate_hz=rate_hz)
+        b1_c_per_v=b_ss * (alpha_ - a1), rate_hz=rate_hz, e_ss_c_per_w=e_ss)
 
 
 def seed_params(shape: ArrayShape = DEFAULT_SHAPE,
@@ -252,10 +293,11 @@ def seed_params(shape: ArrayShape = DEFAULT_SHAPE,
     """Return the seed's parameters, the same for every segment.
 
     b_ss = 98.4 degC/V and d_ss = 7.37 degC/A^2 are the seed's (sec. 4); it gives no b0, b1,
-    so they come from eq. 20 with tau = 3 s and alpha = 0.5 (see :func:`discretise`).
+    so they come from eq. 20 with tau = 3 s and alpha = 0.5 (see :func:`discretise`). e_ss is
+    0: the seed's eq. 5 has no Peltier term (its d_ss lumps what of it it can).
     """
     return discretise(SEED_B_SS_C_PER_V, SEED_D_SS_C_PER_A2, SEED_TIME_CONSTANT_S,
-                      SEED_ALPHA, rate_hz, shape)
+                      SEED_ALPHA, rate_hz, shape, e_ss_c_per_w=SEED_E_SS_C_PER_W)
 
 
 def _trailing_shape(name: str, array: npt.NDArray[np.generic], shape: tuple[int, int]) -> None:
@@ -264,27 +306,33 @@ def _trailing_shape(name: str, array: npt.NDArray[np.generic], shape: tuple[int,
 
 
 def static_estimate(heat_exchanger_c: npt.ArrayLike, joule_a2: npt.ArrayLike,
-                    seebeck_v: npt.ArrayLike, params: EstimatorParams) -> FloatArray:
-    """Return the steady-state SMA temperature of eq. 5, degC.
+                    seebeck_v: npt.ArrayLike, params: EstimatorParams, *,
+                    peltier_w: npt.ArrayLike) -> FloatArray:
+    """Return the steady-state SMA temperature of eq. 5 with the Peltier term, degC.
+
+    ``T_C + d_ss P + e_ss Q + b_ss V_S`` (module docstring).
 
     Args:
         heat_exchanger_c: T_C, degC: a scalar, or an array broadcastable against ``joule_a2``
             (e.g. shape (n, 1, 1) for a sequence).
         joule_a2: P = i^2 |duty|, A^2, shape (..., axes, segments).
         seebeck_v: V_S, V, shape (..., axes, segments).
-        params: supplies b_ss and d_ss.
+        params: supplies b_ss, d_ss and e_ss.
+        peltier_w: Q = i duty V_S, W, shape (..., axes, segments) (keyword-only, required).
 
     Returns:
         T_SMA, degC, the broadcast shape of the inputs.
 
     """
     joule = np.asarray(joule_a2, dtype=np.float64)
+    peltier = np.asarray(peltier_w, dtype=np.float64)
     seebeck = np.asarray(seebeck_v, dtype=np.float64)
     _trailing_shape('joule_a2', joule, params.shape)
+    _trailing_shape('peltier_w', peltier, params.shape)
     _trailing_shape('seebeck_v', seebeck, params.shape)
     return np.asarray(np.asarray(heat_exchanger_c, dtype=np.float64)
-                      + params.d_ss_c_per_a2 * joule + params.b_ss_c_per_v * seebeck,
-                      dtype=np.float64)
+                      + params.d_ss_c_per_a2 * joule + params.e_ss_c_per_w * peltier
+                      + params.b_ss_c_per_v * seebeck, dtype=np.float64)
 
 
 class EstimatorState(NamedTuple):
@@ -294,6 +342,7 @@ class EstimatorState(NamedTuple):
         temp_c: last estimate T_{t-1}, degC; NaN where INVALID.
         last_seebeck_v: last usable V_S, V (V_{t-1} of eq. 23; the held value during gaps).
         last_joule_a2: last finite P, A^2 (used while P is unknown).
+        last_peltier_w: last finite Q, W (used while Q is unknown).
         last_heat_exchanger_c: last finite T_C, degC (NaN before the first).
         status: :class:`SegmentStatus` codes, uint8.
         hold_steps: consecutive unusable samples so far (0 when OK), int64.
@@ -303,6 +352,7 @@ class EstimatorState(NamedTuple):
     temp_c: FloatArray
     last_seebeck_v: FloatArray
     last_joule_a2: FloatArray
+    last_peltier_w: FloatArray
     last_heat_exchanger_c: float
     status: StatusArray
     hold_steps: CountArray
@@ -315,6 +365,8 @@ class Measurement(NamedTuple):
         heat_exchanger_c: T_C, degC (NaN if unknown).
         joule_a2: P = mean(i^2 |duty|) over the sample's window, A^2, shape (axes, segments);
             NaN where unknown (the last finite value is then held).
+        peltier_w: Q = mean(i duty V_S) over the same window, W, shape (axes, segments);
+            NaN where unknown (the last finite value is then held).
         seebeck_v: V_S, V, shape (axes, segments).
         valid: usable flag per segment, bool, shape (axes, segments).
 
@@ -322,6 +374,7 @@ class Measurement(NamedTuple):
 
     heat_exchanger_c: float
     joule_a2: FloatArray
+    peltier_w: FloatArray
     seebeck_v: FloatArray
     valid: BoolArray
 
@@ -330,7 +383,8 @@ def initial_state(shape: ArrayShape = DEFAULT_SHAPE) -> EstimatorState:
     """Return the state before the first sample: every segment INVALID, no history."""
     return EstimatorState(
         temp_c=shape.full(math.nan), last_seebeck_v=shape.full(math.nan),
-        last_joule_a2=shape.full(math.nan), last_heat_exchanger_c=math.nan,
+        last_joule_a2=shape.full(math.nan), last_peltier_w=shape.full(math.nan),
+        last_heat_exchanger_c=math.nan,
         status=np.full(shape.shape, SegmentStatus.INVALID, dtype=np.uint8),
         hold_steps=np.zeros(shape.shape, dtype=np.int64))
 
@@ -361,15 +415,18 @@ def estimator_step(state: EstimatorState, measurement: Measurement, params: Esti
     """
     shape = params.shape
     joule = np.asarray(measurement.joule_a2, dtype=np.float64)
+    peltier = np.asarray(measurement.peltier_w, dtype=np.float64)
     seebeck = np.asarray(measurement.seebeck_v, dtype=np.float64)
     valid = np.asarray(measurement.valid, dtype=np.bool_)
-    for name, array in (('joule_a2', joule), ('seebeck_v', seebeck), ('valid', valid)):
+    for name, array in (('joule_a2', joule), ('peltier_w', peltier), ('seebeck_v', seebeck),
+                        ('valid', valid)):
         if array.shape != shape:
             raise ValueError(f'{name} must have shape {shape}, got {array.shape}')
     temp_hx_c = float(measurement.heat_exchanger_c)
     hx_known = math.isfinite(temp_hx_c)
     joule_known = np.isfinite(joule)
-    usable = valid & np.isfinite(seebeck) & joule_known & hx_known
+    peltier_known = np.isfinite(peltier)
+    usable = valid & np.isfinite(seebeck) & joule_known & peltier_known & hx_known
     running = state.status != SegmentStatus.INVALID
     hold_steps = np.where(usable, 0, state.hold_steps + 1)
     held = ~usable & running & (hold_steps <= max_hold_steps(max_hold_s, params.rate_hz))
@@ -377,19 +434,23 @@ def estimator_step(state: EstimatorState, measurement: Measurement, params: Esti
 
     tc_c = temp_hx_c if hx_known else state.last_heat_exchanger_c
     joule_used = np.where(joule_known, joule, state.last_joule_a2)
+    peltier_used = np.where(peltier_known, peltier, state.last_peltier_w)
     seebeck_used = np.where(usable, seebeck, state.last_seebeck_v)
     # eq. 21 under the constraints of eq. 22 (= eq. 23); a held segment sees V_t = V_{t-1}.
     model_c = (params.a1 * state.temp_c + params.c0 * tc_c + params.d0_c_per_a2 * joule_used
-               + params.b0_c_per_v * seebeck_used + params.b1_c_per_v * state.last_seebeck_v)
+               + params.e0_c_per_w * peltier_used + params.b0_c_per_v * seebeck_used
+               + params.b1_c_per_v * state.last_seebeck_v)
     # Start-up and re-initialisation from eq. 5, with V_{t-1} = V_t: no start-up transient.
-    static_c = tc_c + params.d_ss_c_per_a2 * joule_used + params.b_ss_c_per_v * seebeck_used
+    static_c = (tc_c + params.d_ss_c_per_a2 * joule_used + params.e_ss_c_per_w * peltier_used
+                + params.b_ss_c_per_v * seebeck_used)
     temp_c = np.where(fresh, static_c, np.where(usable | held, model_c, math.nan))
     status = np.full(shape, SegmentStatus.INVALID, dtype=np.uint8)
     status[usable] = SegmentStatus.OK
     status[held] = SegmentStatus.HELD
     return EstimatorState(
         temp_c=temp_c, last_seebeck_v=seebeck_used,
-        last_joule_a2=joule_used, last_heat_exchanger_c=tc_c, status=status,
+        last_joule_a2=joule_used, last_peltier_w=peltier_used, last_heat_exchanger_c=tc_c,
+        status=status,
         hold_steps=hold_steps)
 
 
@@ -422,10 +483,16 @@ class DynamicEstimator:
     equal) with in-place numpy operations and no allocation: a fast path when every segment
     is OK and every sample usable, a masked path otherwise (a dead segment is a lasting
     fault, so that path is a steady state too, not a rarity).
+
+    The inputs of a step are stacked rows (eq. 21 is ``sum_k coefficient[k] * row[k]``) in
+    one of two buffers used in turn: the other still holds the previous step's V_S, P and Q
+    as used, which are the held values the masked path needs, so the fast path copies no
+    history beyond T_{t-1} and V_{t-1}.
     """
 
-    # Rows of the stacked input buffer: eq. 21 is sum_k coefficient[k] * inputs[k].
-    _T_PREV, _V_PREV, _P, _V, _TC = range(5)
+    # Rows of a stacked input buffer.
+    _T_PREV, _V_PREV, _P, _Q, _V, _TC = range(6)
+    _ROWS = 6
 
     def __init__(self, params: EstimatorParams, max_hold_s: float = DEFAULT_MAX_HOLD_S) -> None:
         """Create an estimator with every segment INVALID until its first valid sample."""
@@ -434,17 +501,17 @@ class DynamicEstimator:
         shape = params.array_shape
         self._shape = shape.shape
         self._size = shape.size
-        self._inputs = np.zeros((5, *shape.shape))
-        self._coefficients = np.zeros((5, *shape.shape))
-        self._products = np.zeros((5, *shape.shape))
-        rows = self._inputs
-        self._row_t_prev, self._row_v_prev = rows[self._T_PREV], rows[self._V_PREV]
-        self._row_p, self._row_v, self._row_tc = rows[self._P], rows[self._V], rows[self._TC]
+        self._stacks = (np.zeros((self._ROWS, *shape.shape)),
+                        np.zeros((self._ROWS, *shape.shape)))
+        # The rows of each stack as views, made once: indexing costs ~0.1 us a time.
+        self._rows = tuple(tuple(stack[k] for k in range(self._ROWS)) for stack in self._stacks)
+        self._latest = 0   # index of the stack holding the last step's inputs as used
+        self._coefficients = np.zeros((self._ROWS, *shape.shape))
+        self._products = np.zeros((self._ROWS, *shape.shape))
         self._temp_c = shape.full(math.nan)
         self._temp_flat = self._temp_c.reshape(shape.size)
         self._static_c = shape.full(math.nan)
         self._scratch = shape.full(math.nan)
-        self._last_joule_a2 = shape.full(math.nan)
         self._last_hx_c = math.nan
         self._status = np.full(shape.shape, _INVALID, dtype=np.uint8)
         self._hold_steps = np.zeros(shape.shape, dtype=np.int64)
@@ -457,6 +524,7 @@ class DynamicEstimator:
         self._all_ok = False
         self._params = params
         self.set_params(params)
+        self.set_state(initial_state(shape))
         views = []
         for buffer in (self._temp_c, self._status, self._hold_steps):
             view = buffer.view()
@@ -476,20 +544,23 @@ class DynamicEstimator:
 
     def state(self) -> EstimatorState:
         """Return a copy of the state, for :func:`estimator_step` or inspection."""
+        latest = self._rows[self._latest]
         return EstimatorState(
-            self._temp_c.copy(), self._row_v_prev.copy(), self._last_joule_a2.copy(),
-            self._last_hx_c, self._status.copy(), self._hold_steps.copy())
+            self._temp_c.copy(), latest[self._V].copy(), latest[self._P].copy(),
+            latest[self._Q].copy(), self._last_hx_c, self._status.copy(),
+            self._hold_steps.copy())
 
     def set_state(self, state: EstimatorState) -> None:
         """Overwrite the state (arrays shape (axes, segments))."""
-        arrays = (state.temp_c, state.last_seebeck_v, state.last_joule_a2, state.status,
-                  state.hold_steps)
+        arrays = (state.temp_c, state.last_seebeck_v, state.last_joule_a2,
+                  state.last_peltier_w, state.status, state.hold_steps)
         if any(np.shape(array) != self._shape for array in arrays):
             raise ValueError(f'state arrays must have shape {self._shape}')
+        latest = self._rows[self._latest]
         self._temp_c[...] = state.temp_c
-        self._row_t_prev[...] = state.temp_c
-        self._row_v_prev[...] = state.last_seebeck_v
-        self._last_joule_a2[...] = state.last_joule_a2
+        latest[self._V][...] = state.last_seebeck_v
+        latest[self._P][...] = state.last_joule_a2
+        latest[self._Q][...] = state.last_peltier_w
         self._last_hx_c = float(state.last_heat_exchanger_c)
         self._status[...] = state.status
         self._hold_steps[...] = state.hold_steps
@@ -509,11 +580,12 @@ class DynamicEstimator:
         coefficients[self._T_PREV] = params.a1
         coefficients[self._V_PREV] = params.b1_c_per_v
         coefficients[self._P] = params.d0_c_per_a2
+        coefficients[self._Q] = params.e0_c_per_w
         coefficients[self._V] = params.b0_c_per_v
         coefficients[self._TC] = params.c0
 
     def step(self, heat_exchanger_c: float, joule_a2: FloatArray, seebeck_v: FloatArray,
-             valid: BoolArray | None = None) -> EstimatorOutput:
+             valid: BoolArray | None = None, *, peltier_w: FloatArray) -> EstimatorOutput:
         """Advance every segment by one sample at ``params.rate_hz``.
 
         Args:
@@ -521,66 +593,87 @@ class DynamicEstimator:
             joule_a2: P, A^2, shape (axes, segments); NaN where unknown.
             seebeck_v: V_S, V, shape (axes, segments).
             valid: usable flags, bool, shape (axes, segments); None means all valid.
+            peltier_w: Q, W, shape (axes, segments); NaN where unknown (keyword-only,
+                required: see the module docstring).
 
         Returns:
             :attr:`output`: views of the estimate (NaN where INVALID), status, hold ages.
 
         """
         joule = np.asarray(joule_a2)
+        peltier = np.asarray(peltier_w)
         seebeck = np.asarray(seebeck_v)
-        if joule.shape != self._shape or seebeck.shape != self._shape:
-            raise ValueError(f'joule_a2 and seebeck_v must have shape {self._shape}, '
-                             f'got {joule.shape} and {seebeck.shape}')
+        if joule.shape != self._shape or peltier.shape != self._shape or (
+                seebeck.shape != self._shape):
+            raise ValueError(f'joule_a2, peltier_w and seebeck_v must have shape {self._shape}, '
+                             f'got {joule.shape}, {peltier.shape} and {seebeck.shape}')
         if valid is not None:
             valid = np.asarray(valid)
             if valid.shape != self._shape:
                 raise ValueError(f'valid must have shape {self._shape}, got {valid.shape}')
         tc_c = float(heat_exchanger_c)
-        np.copyto(self._row_p, joule)
-        np.copyto(self._row_v, seebeck)
-        self._row_tc.fill(tc_c)
+        previous = self._rows[self._latest]
+        self._latest ^= 1
+        rows = self._rows[self._latest]
+        t_prev, v_prev, row_p, row_q, row_v, row_tc = rows
+        np.copyto(row_p, joule)
+        np.copyto(row_q, peltier)
+        np.copyto(row_v, seebeck)
+        row_tc.fill(tc_c)
+        np.copyto(t_prev, self._temp_c)
+        np.copyto(v_prev, previous[self._V])
         if self._all_ok and (valid is None or np.count_nonzero(valid) == self._size):
             # eq. 21 with the coefficients of eq. 22, i.e. eq. 23, for every segment at once.
-            np.multiply(self._coefficients, self._inputs, out=self._products)
+            np.multiply(self._coefficients, self._stacks[self._latest], out=self._products)
             np.add.reduce(self._products, axis=0, out=self._temp_c)
-            # A NaN in V_S, P or T_C reaches the sum; only then is the masked path needed.
+            # A NaN in V_S, P, Q or T_C reaches the sum (0 * NaN is NaN too, so even where
+            # e_ss = 0); only then is the masked path needed.
             if math.isfinite(self._temp_flat.dot(self._ones)):
-                np.copyto(self._row_t_prev, self._temp_c)
-                np.copyto(self._row_v_prev, self._row_v)
-                np.copyto(self._last_joule_a2, self._row_p)
                 self._last_hx_c = tc_c
                 return self._output
-        self._masked_step(tc_c, valid)
+        self._masked_step(tc_c, valid, previous)
         return self._output
 
-    def _masked_step(self, tc_c: float, valid: npt.NDArray[np.generic] | None) -> None:
-        """Do the rules of :func:`estimator_step` in place; inputs are in the stacked rows."""
+    def _masked_step(self, tc_c: float, valid: npt.NDArray[np.generic] | None,
+                     previous: tuple[FloatArray, ...]) -> None:
+        """Do the rules of :func:`estimator_step` in place on this step's stacked inputs.
+
+        ``previous`` are the rows of the other stack: the last step's V_S, P and Q as used.
+        """
         p = self._params
         usable, unusable, mask, held = self._usable, self._unusable, self._mask, self._held
         running, temp, static = self._running, self._temp_c, self._static_c
+        inputs = self._stacks[self._latest]
+        _, v_prev, row_p, row_q, row_v, row_tc = self._rows[self._latest]
         hx_known = math.isfinite(tc_c)
         if not hx_known:
             tc_c = self._last_hx_c
-            self._row_tc.fill(tc_c)
-        np.isfinite(self._row_p, out=mask)
+            row_tc.fill(tc_c)
+        np.isfinite(row_p, out=mask)
         np.logical_not(mask, out=unusable)   # P unknown: hold the last finite P
-        np.copyto(self._row_p, self._last_joule_a2, where=unusable)
-        np.isfinite(self._row_v, out=usable)
+        np.copyto(row_p, previous[self._P], where=unusable)
+        np.isfinite(row_v, out=usable)
+        usable &= mask
+        np.isfinite(row_q, out=mask)
+        np.logical_not(mask, out=unusable)   # Q unknown: hold the last finite Q
+        np.copyto(row_q, previous[self._Q], where=unusable)
         usable &= mask
         if valid is not None:
             np.logical_and(usable, valid, out=usable)
         if not hx_known:
             usable.fill(False)
         np.logical_not(usable, out=unusable)
-        np.copyto(self._row_v, self._row_v_prev, where=unusable)   # V_t = last valid V_S
+        np.copyto(row_v, v_prev, where=unusable)   # V_t = last valid V_S
         # eq. 23 for every segment; the ones starting afresh and the dead are overwritten.
-        np.multiply(self._coefficients, self._inputs, out=self._products)
+        np.multiply(self._coefficients, inputs, out=self._products)
         np.add.reduce(self._products, axis=0, out=temp)
         np.logical_not(running, out=mask)
         mask &= usable   # fresh: re-initialise from eq. 5 with V_{t-1} = V_t
         if np.count_nonzero(mask):
-            np.multiply(p.b_ss_c_per_v, self._row_v, out=static)
-            np.multiply(p.d_ss_c_per_a2, self._row_p, out=self._scratch)
+            np.multiply(p.b_ss_c_per_v, row_v, out=static)
+            np.multiply(p.d_ss_c_per_a2, row_p, out=self._scratch)
+            static += self._scratch
+            np.multiply(p.e_ss_c_per_w, row_q, out=self._scratch)
             static += self._scratch
             static += tc_c
             np.copyto(temp, static, where=mask)
@@ -595,9 +688,6 @@ class DynamicEstimator:
         self._status.fill(_INVALID)
         np.copyto(self._status, _OK, where=usable)
         np.copyto(self._status, _HELD, where=held)
-        np.copyto(self._row_t_prev, temp)
-        np.copyto(self._row_v_prev, self._row_v)
-        np.copyto(self._last_joule_a2, self._row_p)
         self._last_hx_c = tc_c
         self._all_ok = np.count_nonzero(usable) == self._size
 
@@ -617,7 +707,8 @@ class SimulationResult(NamedTuple):
 
 def simulate(params: EstimatorParams, heat_exchanger_c: npt.ArrayLike, joule_a2: npt.ArrayLike,
              seebeck_v: npt.ArrayLike, valid: npt.ArrayLike | None = None,
-             max_hold_s: float = DEFAULT_MAX_HOLD_S) -> SimulationResult:
+             max_hold_s: float = DEFAULT_MAX_HOLD_S, *,
+             peltier_w: npt.ArrayLike) -> SimulationResult:
     """Run the eq. 23 estimator over a recorded sequence at ``params.rate_hz``.
 
     A loop over time, vectorised over segments; starts every segment from its static estimate.
@@ -629,6 +720,7 @@ def simulate(params: EstimatorParams, heat_exchanger_c: npt.ArrayLike, joule_a2:
         seebeck_v: V_S, V, shape (n, axes, segments).
         valid: usable flags, shape (n, axes, segments); None means all valid.
         max_hold_s: longest gap bridged by holding V_S, s.
+        peltier_w: Q, W, shape (n, axes, segments) (keyword-only, required).
 
     Returns:
         Estimates and status per sample.
@@ -636,12 +728,14 @@ def simulate(params: EstimatorParams, heat_exchanger_c: npt.ArrayLike, joule_a2:
     """
     hx = np.asarray(heat_exchanger_c, dtype=np.float64)
     joule = np.asarray(joule_a2, dtype=np.float64)
+    peltier = np.asarray(peltier_w, dtype=np.float64)
     seebeck = np.asarray(seebeck_v, dtype=np.float64)
     n = hx.shape[0] if hx.ndim == 1 else -1
     expected = (n, *params.shape)
-    if hx.ndim != 1 or joule.shape != expected or seebeck.shape != expected:
-        raise ValueError(f'need heat_exchanger_c (n,) and joule_a2, seebeck_v {expected}, got '
-                         f'{hx.shape}, {joule.shape}, {seebeck.shape}')
+    if hx.ndim != 1 or any(a.shape != expected for a in (joule, peltier, seebeck)):
+        raise ValueError(f'need heat_exchanger_c (n,) and joule_a2, peltier_w, seebeck_v '
+                         f'{expected}, got {hx.shape}, {joule.shape}, {peltier.shape}, '
+                         f'{seebeck.shape}')
     mask = None if valid is None else np.asarray(valid, dtype=np.bool_)
     if mask is not None and mask.shape != expected:
         raise ValueError(f'valid must have shape {expected}, got {mask.shape}')
@@ -650,7 +744,7 @@ def simulate(params: EstimatorParams, heat_exchanger_c: npt.ArrayLike, joule_a2:
     status = np.empty(expected, dtype=np.uint8)
     for t in range(n):
         out = estimator.step(float(hx[t]), joule[t], seebeck[t],
-                             None if mask is None else mask[t])
+                             None if mask is None else mask[t], peltier_w=peltier[t])
         temp_c[t] = out.temp_c
         status[t] = out.status
     return SimulationResult(temp_c, status)
@@ -664,6 +758,8 @@ class Decimated:
         seebeck_v: mean V_S over the window's usable samples, V; NaN where not ``valid``.
         joule_a2: P = mean(i^2 |duty|) over the same samples, A^2 (not i_mean^2 |duty_mean|);
             NaN where not ``valid``.
+        peltier_w: Q = mean(i duty V_S) over the same samples, W (not the product of the
+            means); NaN where not ``valid``.
         duty: mean signed duty over the same samples; NaN where not ``valid``.
         valid: the window had at least ``min_valid`` usable samples.
         valid_samples: number of usable samples in the window, int64.
@@ -672,6 +768,7 @@ class Decimated:
 
     seebeck_v: FloatArray
     joule_a2: FloatArray
+    peltier_w: FloatArray
     duty: FloatArray
     valid: BoolArray
     valid_samples: CountArray
@@ -695,12 +792,13 @@ def _check_factor(factor: int, min_valid: int | None) -> int:
     return minimum
 
 
-def _finish(sum_v: FloatArray, sum_p: FloatArray, sum_d: FloatArray, count: CountArray,
-            min_valid: int) -> Decimated:
+def _finish(sum_v: FloatArray, sum_p: FloatArray, sum_q: FloatArray, sum_d: FloatArray,
+            count: CountArray, min_valid: int) -> Decimated:
     window_valid = count >= min_valid
     with np.errstate(invalid='ignore', divide='ignore'):
         scale = np.where(window_valid, 1.0 / np.maximum(count, 1), math.nan)
-    return Decimated(sum_v * scale, sum_p * scale, sum_d * scale, window_valid, count.copy())
+    return Decimated(sum_v * scale, sum_p * scale, sum_q * scale, sum_d * scale, window_valid,
+                     count.copy())
 
 
 def _usable(seebeck: FloatArray, current: FloatArray, duty: FloatArray,
@@ -740,8 +838,9 @@ def decimate(seebeck_v: npt.ArrayLike, current_a: npt.ArrayLike, duty: npt.Array
     ok = _usable(v, i, d, ok)
     sum_v = np.where(ok, v, 0.0).sum(axis=1)
     sum_p = np.where(ok, i * i * np.abs(d), 0.0).sum(axis=1)
+    sum_q = np.where(ok, i * d * v, 0.0).sum(axis=1)
     sum_d = np.where(ok, d, 0.0).sum(axis=1)
-    return _finish(sum_v, sum_p, sum_d, ok.sum(axis=1, dtype=np.int64), minimum)
+    return _finish(sum_v, sum_p, sum_q, sum_d, ok.sum(axis=1, dtype=np.int64), minimum)
 
 
 class Decimator:
@@ -749,7 +848,8 @@ class Decimator:
 
     With CAN FD the boards report every 200 Hz sample and the host decimates with factor 4;
     with classic CAN the boards average 4 samples themselves and factor is 1. P is the window
-    mean of i^2 |duty| (eq. 4/6), never computed from the mean current and duty.
+    mean of i^2 |duty| (eq. 4/6) and Q the window mean of i duty V_S, never computed from the
+    mean current, duty and V_S.
     """
 
     def __init__(self, factor: int, shape: ArrayShape = DEFAULT_SHAPE,
@@ -760,8 +860,10 @@ class Decimator:
         self._shape = shape.shape
         self._sum_v = shape.full(0.0)
         self._sum_p = shape.full(0.0)
+        self._sum_q = shape.full(0.0)
         self._sum_d = shape.full(0.0)
         self._joule = shape.full(0.0)
+        self._peltier = shape.full(0.0)
         self._count = np.zeros(shape.shape, dtype=np.int64)
         self._pending = 0
 
@@ -782,7 +884,7 @@ class Decimator:
 
     def reset(self) -> None:
         """Drop the partial window."""
-        for array in (self._sum_v, self._sum_p, self._sum_d, self._count):
+        for array in (self._sum_v, self._sum_p, self._sum_q, self._sum_d, self._count):
             array.fill(0)
         self._pending = 0
 
@@ -808,11 +910,15 @@ class Decimator:
         np.multiply(i, i, out=self._joule)
         self._joule *= np.abs(d)
         np.add(self._sum_p, self._joule, out=self._sum_p, where=ok)
+        np.multiply(i, d, out=self._peltier)
+        self._peltier *= v
+        np.add(self._sum_q, self._peltier, out=self._sum_q, where=ok)
         np.add(self._sum_d, d, out=self._sum_d, where=ok)
         self._count += ok
         self._pending += 1
         if self._pending < self._factor:
             return None
-        window = _finish(self._sum_v, self._sum_p, self._sum_d, self._count, self._min_valid)
+        window = _finish(self._sum_v, self._sum_p, self._sum_q, self._sum_d, self._count,
+                         self._min_valid)
         self.reset()
         return window

@@ -35,7 +35,7 @@ from rclpy.parameter import Parameter
 from rclpy.task import Future
 from sensor_msgs.msg import Temperature
 from std_srvs.srv import SetBool
-from ted_array_msgs.action import SetTendons
+from ted_array_msgs.action import RunExcitation, SetTendons
 from ted_array_msgs.msg import ArrayState, BoardReadings, SegmentTemperatures, TendonGoals
 
 from ted_array_driver.calibration import Calibration
@@ -49,12 +49,15 @@ from ted_array_driver.driver import (
 )
 from ted_array_driver.errors import CalibrationError, ConfigError
 from ted_array_driver.estimation import EstimatorParams
+from ted_array_driver.excitation import ExcitationParams, ExcitationProgram
 from ted_array_driver.geometry import SEGMENTS_PER_AXIS, ArrayShape
 from ted_array_driver.ros_params import declare_from_specs
 from ted_array_driver.ros_run import run
 
 #: Consecutive send failures after which the bus is closed and opened again.
 REOPEN_AFTER_FAILURES = 20
+#: A set_tendons goal is aborted when its axes stay faulted (stale, unreachable) this long, s.
+ABORT_AFTER_S = 0.5
 #: Cycle latencies kept for the statistics in /diagnostics.
 LATENCY_WINDOW = 2000
 #: Housekeeping period of the control thread: heartbeat, stale detection, late cycles, s.
@@ -109,6 +112,10 @@ class DriverNode(Node):
         self._action = ActionServer(
             self, SetTendons, 'set_tendons', execute_callback=self._execute_set_tendons,
             goal_callback=self._on_goal_request, cancel_callback=lambda _: CancelResponse.ACCEPT)
+        self._excitation_action = ActionServer(
+            self, RunExcitation, 'run_excitation', execute_callback=self._execute_excitation,
+            goal_callback=self._on_excitation_request,
+            cancel_callback=lambda _: CancelResponse.ACCEPT)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.create_timer(1.0, self._publish_diagnostics)
         with self._lock:
@@ -282,6 +289,7 @@ class DriverNode(Node):
         readings.current_a = msg.current_a
         readings.duty = _f32(s.applied_duty)
         readings.joule_a2 = _f32(s.joule_a2)
+        readings.peltier_w = _f32(s.peltier_w)
         readings.valid = _u8(s.valid)
         self.readings_pub.publish(readings)
 
@@ -469,6 +477,7 @@ class DriverNode(Node):
         with self._lock:
             self.core.set_goals(axes, counts)
         state: CycleState | None = None
+        failing_since: float | None = None
         while True:
             state = await self._next_cycle()
             if any(int(state.goal[a]) != c for a, c in zip(axes, counts, strict=True)):
@@ -498,7 +507,13 @@ class DriverNode(Node):
                 return result
             bad = [a for a in axes if not state.reachable[a]
                    or state.board_status[a] in (BoardState.STALE, BoardState.FAULT)]
+            # A fault must persist before the goal is given up: one lost report makes a
+            # board stale for a cycle, and a hand controller wants its goal kept through it.
             if bad or not state.enabled:
+                failing_since = elapsed if failing_since is None else failing_since
+            else:
+                failing_since = None
+            if failing_since is not None and elapsed - failing_since >= ABORT_AFTER_S:
                 handle.abort()
                 result.success = False
                 result.message = (f'axis {bad[0]} cannot reach its goal: board '
@@ -514,6 +529,73 @@ class DriverNode(Node):
             feedback = SetTendons.Feedback(hot_segments=reached_counts, elapsed_s=elapsed)
             handle.publish_feedback(feedback)
 
+    # -- the run_excitation action (calibration) -------------------------------------------
+
+    def _excitation_params(self, goal: RunExcitation.Goal) -> ExcitationParams:
+        default = ExcitationParams()
+        if not math.isfinite(goal.plateau_s) or not 0.0 <= goal.plateau_s <= 600.0:
+            raise ValueError(f'plateau_s must be within 0..600 s, got {goal.plateau_s}')
+        levels = int(goal.levels) or len(default.heat_levels) + len(default.cool_levels)
+        if not 3 <= levels <= 20:
+            raise ValueError(f'levels must be within 3..20 (0 = default), got {goal.levels}')
+        heat = tuple(float(v) for v in np.linspace(0.12, 0.48, levels - 2))
+        return ExcitationParams(plateau_s=goal.plateau_s or default.plateau_s,
+                                heat_levels=heat, cool_levels=default.cool_levels)
+
+    def _on_excitation_request(self, goal: RunExcitation.Goal) -> GoalResponse:
+        try:
+            self._excitation_params(goal)
+        except (ValueError, ConfigError) as exc:
+            self.get_logger().warn(f'run_excitation goal rejected: {exc}')
+            return GoalResponse.REJECT
+        with self._lock:
+            busy = self.core.excitation is not None
+        if busy:
+            self.get_logger().warn('run_excitation goal rejected: a program is running')
+            return GoalResponse.REJECT
+        return GoalResponse.ACCEPT
+
+    async def _execute_excitation(self, handle: ServerGoalHandle) -> RunExcitation.Result:
+        program = ExcitationProgram(self.shape, self.config.estimation_rate_hz,
+                                    self._excitation_params(handle.request),
+                                    seed=int(handle.request.seed))
+        with self._lock:
+            self.core.start_excitation(program)
+        started = time.monotonic()
+        result = RunExcitation.Result()
+        self.get_logger().info(f'calibration excitation: {program.duration_s:.0f} s, record '
+                               'readings and reference_temperature now')
+        while True:
+            state = await self._next_cycle()
+            elapsed = time.monotonic() - started
+            result.elapsed = Duration(sec=int(elapsed), nanosec=int((elapsed % 1) * 1e9))
+            with self._lock:
+                running = self.core.excitation is program
+            if handle.is_cancel_requested:
+                with self._lock:
+                    self.core.stop_excitation()
+                handle.canceled()
+                result.success, result.message = False, 'canceled'
+                return result
+            if not running and state.excitation_step < 0:
+                handle.succeed()
+                result.success = True
+                result.message = f'excitation done in {elapsed:.0f} s'
+                return result
+            stale = [a for a in range(self.shape.axes)
+                     if state.board_status[a] == BoardState.STALE]
+            if not state.enabled or stale:
+                with self._lock:
+                    self.core.stop_excitation()
+                handle.abort()
+                result.success = False
+                result.message = ('outputs disabled' if not state.enabled
+                                  else f'board {stale[0]} stale: the recording is incomplete')
+                return result
+            step = max(state.excitation_step, 0)
+            handle.publish_feedback(RunExcitation.Feedback(
+                progress=step / program.steps, step=program.step_name(step)))
+
     # -- shutdown ---------------------------------------------------------------------------------
 
     def shutdown(self) -> None:
@@ -522,9 +604,10 @@ class DriverNode(Node):
         if self._thread.is_alive():
             self._thread.join(timeout=2.0)
         if self.bus is not None:
+            # Disable every board (zero duty, OutputsEnabled=0, Enable=0): stopped, not
+            # abandoned to its watchdog.
             with self._lock:
-                self.core.enabled = False
-                frames = self.core.zero_commands() + [self.core.heartbeat()]
+                frames = self.core.set_enabled(False)
             self._send(frames)
         self._close_bus()
 

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable
 
 import rclpy
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
@@ -18,7 +20,12 @@ def run(factory: Callable[[], Node], args: list[str] | None = None,
     calibration, a bus that cannot be opened) are logged in one line and exit with code 2,
     without a traceback.
     """
-    rclpy.init(args=args)
+    try:
+        rclpy.init(args=args)
+    except _rclpy.RCLError as exc:
+        # e.g. a malformed --ros-args: say so in one line, no traceback.
+        print(f'invalid ROS arguments: {exc}', file=sys.stderr)
+        raise SystemExit(2) from None
     node = None
     try:
         node = factory()
@@ -30,7 +37,8 @@ def run(factory: Callable[[], Node], args: list[str] | None = None,
         # wait set (ros2/rclpy#1166): that is a shutdown, not an error.
         if rclpy.ok():
             raise
-    except fatal as exc:
+    except (*fatal, ParameterException) as exc:
+        # ParameterException: a --ros-args value of the wrong type or out of its range.
         rclpy.logging.get_logger('ted_array_driver').fatal(str(exc))
         raise SystemExit(2) from None
     finally:

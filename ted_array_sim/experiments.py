@@ -36,6 +36,7 @@ class Trace:
     static_c: FloatArray
     heat_exchanger_c: FloatArray
     joule_a2: FloatArray
+    peltier_w: FloatArray
     seebeck_v: FloatArray
     current_a: FloatArray
     duty: FloatArray
@@ -64,6 +65,7 @@ class Recorder:
             static_c=np.stack([s.static_temperature_c for s in states]),
             heat_exchanger_c=np.array([s.heat_exchanger_c for s in states]),
             joule_a2=np.stack([s.joule_a2 for s in states]),
+            peltier_w=np.stack([s.peltier_w for s in states]),
             seebeck_v=np.stack([s.seebeck_v for s in states]),
             current_a=np.stack([s.current_a for s in states]),
             duty=np.stack([s.applied_duty for s in states]),
@@ -88,7 +90,7 @@ def recording(trace: Trace, noise_c: float = REFERENCE_NOISE_C, seed: int = 0) -
     reference = trace.truth_c + noise_c * rng.standard_normal(trace.truth_c.shape)
     return Recording(time_s=trace.time_s, reference_c=reference,
                      heat_exchanger_c=trace.heat_exchanger_c, joule_a2=trace.joule_a2,
-                     seebeck_v=trace.seebeck_v, valid=trace.valid)
+                     peltier_w=trace.peltier_w, seebeck_v=trace.seebeck_v, valid=trace.valid)
 
 
 def calibrate(trace: Trace, source: str = 'loopback excitation') -> Calibration:

@@ -172,6 +172,8 @@ class BoardFirmware:
         self.noise_extra_v = shape.full(0.0)
         self._channel_faults_until_s = -math.inf
         self.applied_duty = shape.full(0.0)
+        #: (axes,) the STATUS flags of each board's last report (for the sim's truth topic).
+        self.last_flags = np.zeros(n_axes, dtype=np.int64)
 
     # -- host frames ------------------------------------------------------------------------
 
@@ -366,6 +368,7 @@ class BoardFirmware:
         np.greater(time_s - self._last_cmd_s, p.command_timeout_s, out=conditions[5])
         conditions[6] = self._rejected
         flags = _FLAG_VALUES @ conditions
+        self.last_flags[due] = flags[due]
         # The reports of the due boards but the silent ones; a slice when that is all (the
         # usual case: no copies). The batch gets arrays of its own, no views of the state.
         sending = due & ~self.silent(time_s)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+from typing import Any
 
 import can
 import numpy as np
@@ -64,8 +65,8 @@ SIM_PARAMS: tuple[ParamSpec, ...] = (
 class SimNode(Node):
     """Replaces the 12 boards and the physics of the array."""
 
-    def __init__(self) -> None:
-        super().__init__('ted_array_sim')
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('ted_array_sim', **kwargs)
         p = check_parameters(SIM_PARAMS, declare_from_specs(self, SIM_PARAMS, 'sim.yaml'))
         self.params = p
         self.rate_factor = float(p['rate_factor'])
@@ -155,7 +156,9 @@ class SimNode(Node):
         truth.sma_temperature_c = truth_c.astype(np.float32).ravel().tolist()
         truth.ted_top_c = plant.ted_top_c.astype(np.float32).ravel().tolist()
         truth.austenite_fraction = plant.austenite_fraction.astype(np.float32).ravel().tolist()
+        truth.applied_duty = self.sim.firmware.applied_duty.astype(np.float32).ravel().tolist()
         truth.displacement_m = plant.displacement_m.astype(np.float32).tolist()
+        truth.board_flags = self.sim.firmware.last_flags.astype(np.uint8).tolist()
         self.truth_pub.publish(truth)
 
     # -- ROS side ------------------------------------------------------------------------------

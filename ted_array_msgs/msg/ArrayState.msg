@@ -23,6 +23,7 @@ uint8 SEGMENT_FAULT_OVER_CURRENT = 8      # board tripped the channel on over-cu
 uint8 SEGMENT_FAULT_IMPLAUSIBLE = 16      # estimate outside the plausible range
 uint8 SEGMENT_FAULT_OVER_TEMPERATURE = 32 # estimate at or above the temperature limit
 uint8 SEGMENT_FAULT_STALE = 64            # the board of this axis is stale
+uint8 SEGMENT_FAULT_STUCK = 128           # the Seebeck reading repeats bit for bit (stuck ADC)
 
 # Stamp: time of the board readings this cycle acted on.
 std_msgs/Header header
@@ -47,7 +48,7 @@ float32[] temperature_c          # dynamic estimate (seed eq. 23), degC
 float32[] static_temperature_c   # steady-state estimate (seed eq. 5), degC
 float32[] setpoint_c             # temperature setpoint the controller tracks, degC
 float32[] seebeck_v              # undriven (Seebeck) voltage, V
-float32[] current_a              # drive current during pulses, A
+float32[] current_a              # drive current during pulses (RMS over the driven time), A, >= 0
 float32[] duty                   # commanded duty, signed -1..1, positive heats the SMA
 uint8[] phase                    # PHASE_* constants
 uint8[] segment_fault            # SEGMENT_FAULT_* bits, 0 = healthy

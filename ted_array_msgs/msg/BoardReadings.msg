@@ -19,7 +19,8 @@ float32 heat_exchanger_c
 
 # Per segment, averaged by the boards over the cycle:
 float32[] seebeck_v      # undriven (Seebeck) voltage V_S, V; NaN = no valid sample
-float32[] current_a      # drive current during pulses, A, signed like duty
+float32[] current_a      # drive current during pulses (RMS over the driven time), A, >= 0
 float32[] duty           # duty the TED actually received, signed -1..1
 float32[] joule_a2       # P = i^2 * |duty|, A^2 (the seed's eq. 4 and 5 input)
+float32[] peltier_w      # Q = i * duty * V_S, W: the Peltier work, the other heat into the plate
 uint8[] valid            # 1 = reading valid this cycle, 0 = invalid (stale, saturated, missing)

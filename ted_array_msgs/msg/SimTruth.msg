@@ -16,6 +16,8 @@ float32 heat_exchanger_c
 float32[] sma_temperature_c      # SMA wire temperature, degC
 float32[] ted_top_c              # TED surface under the wire, degC
 float32[] austenite_fraction     # 0 (martensite) .. 1 (austenite)
+float32[] applied_duty           # duty the emulated boards applied in the last PWM period
 
 # Per axis:
 float32[] displacement_m         # tendon contraction from the segments' austenite fractions, m
+uint8[] board_flags              # the boards' STATUS flags now (docs/protocol.md, BoardFlag)

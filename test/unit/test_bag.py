@@ -49,7 +49,8 @@ def board_readings(store: Typestore, i: int) -> object:
         heat_exchanger_c=25.5,
         seebeck_v=np.arange(N, dtype=np.float32) * 1e-3,
         current_a=np.full(N, 0.5, np.float32), duty=np.full(N, -0.25, np.float32),
-        joule_a2=np.full(N, 0.0625, np.float32), valid=(np.arange(N) % 2).astype(np.uint8))
+        joule_a2=np.full(N, 0.0625, np.float32), peltier_w=np.full(N, 0.01, np.float32),
+        valid=(np.arange(N) % 2).astype(np.uint8))
 
 
 def segment_temperatures(store: Typestore, i: int) -> object:
@@ -81,7 +82,7 @@ def test_the_typestore_has_the_board_readings_fields_of_the_msg_file(store: Type
     _, fields = store.fielddefs[READINGS]
     assert [name for name, _ in fields] == [
         'header', 'axes', 'segments_per_axis', 'rate_hz', 'cycle', 'heat_exchanger_c',
-        'seebeck_v', 'current_a', 'duty', 'joule_a2', 'valid']
+        'seebeck_v', 'current_a', 'duty', 'joule_a2', 'peltier_w', 'valid']
     _, fields = store.fielddefs[TEMPERATURES]
     assert [name for name, _ in fields] == [
         'header', 'axes', 'segments_per_axis', 'temperature_c']

@@ -26,28 +26,37 @@ from ted_array_driver.identification import (
     FitFailure,
     FitMethod,
     Identification,
+    PeltierTerm,
     StaticFit,
 )
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
 SHAPE = DEFAULT_SHAPE.shape
-PARAMETERS = ('b_ss_c_per_v', 'd_ss_c_per_a2', 'b0_c_per_v', 'b1_c_per_v')
+PARAMETERS = ('b_ss_c_per_v', 'd_ss_c_per_a2', 'e_ss_c_per_w', 'b0_c_per_v', 'b1_c_per_v')
+QUALITY = ('static_r2', 'static_rms_c', 'static_samples', 'peltier_term', 'dynamic_r2',
+           'dynamic_rms_c', 'dynamic_samples', 'method')
 
 
-def fitted_calibration() -> Calibration:
+def fitted_calibration(peltier: bool = True) -> Calibration:
     rng = np.random.default_rng(0)
+    e_ss = rng.uniform(6, 9, SHAPE) if peltier else 0.0
     params = discretise(rng.uniform(90, 106, SHAPE), rng.uniform(6, 9, SHAPE),
-                        rng.uniform(2, 4, SHAPE), rng.uniform(0.3, 0.7, SHAPE), 50.0)
+                        rng.uniform(2, 4, SHAPE), rng.uniform(0.3, 0.7, SHAPE), 50.0,
+                        e_ss_c_per_w=e_ss)
     method = np.full(SHAPE, FitMethod.OUTPUT_ERROR, dtype=np.uint8)
     method[0, :3] = FitMethod.EQUATION_ERROR
     method[11, 7] = FitMethod.FALLBACK
     r2 = rng.uniform(0.99, 1.0, SHAPE)
     r2[11, 7] = math.nan
+    term = np.full(SHAPE, PeltierTerm.FITTED if peltier else PeltierTerm.OFF, dtype=np.uint8)
+    if peltier:
+        term[2, 2] = PeltierTerm.NOT_SEPARABLE
+        term[2, 3] = PeltierTerm.CONSTRAINED
     quality = CalibrationQuality(
         static_r2=r2, static_rms_c=rng.uniform(0.05, 0.2, SHAPE),
         static_samples=rng.integers(100, 10000, SHAPE), dynamic_r2=rng.uniform(0.5, 0.9, SHAPE),
         dynamic_rms_c=rng.uniform(0.05, 0.2, SHAPE), dynamic_samples=rng.integers(1, 9, SHAPE),
-        method=method)
+        method=method, peltier_term=term)
     provenance = Provenance('bags/calibration_2026-12-14', '2026-12-14T10:00:00+00:00', '0.1.0')
     return Calibration(params, provenance, quality)
 
@@ -58,8 +67,7 @@ def assert_same(a: Calibration, b: Calibration) -> None:
         assert_array_equal(getattr(a.params, name), getattr(b.params, name))
     assert (a.quality is None) == (b.quality is None)
     if a.quality is not None and b.quality is not None:
-        for name in ('static_r2', 'static_rms_c', 'static_samples', 'dynamic_r2',
-                     'dynamic_rms_c', 'dynamic_samples', 'method'):
+        for name in QUALITY:
             assert_array_equal(getattr(a.quality, name), getattr(b.quality, name))
 
 
@@ -67,19 +75,49 @@ def test_the_seed_default_has_the_seed_values_for_every_segment() -> None:
     calibration = Calibration.seed_default(rate_hz=50.0)
     assert_allclose(calibration.params.b_ss_c_per_v, 98.4)
     assert_allclose(calibration.params.d_ss_c_per_a2, 7.37)
+    assert_array_equal(calibration.params.e_ss_c_per_w, 0.0)   # the seed's eq. 5: no term
     assert_allclose(calibration.params.time_constant_s, 3.0, rtol=1e-12)
     assert calibration.provenance.source == 'seed defaults'
     assert calibration.provenance.software_version == ted_array_driver.__version__
     assert calibration.quality is None and calibration.shape == SHAPE
 
 
-def test_save_then_load_round_trips_parameters_quality_and_provenance(tmp_path) -> None:
-    calibration = fitted_calibration()
+@pytest.mark.parametrize('peltier', [True, False], ids=['with e_ss', 'e_ss zero'])
+def test_save_then_load_round_trips_parameters_quality_and_provenance(tmp_path,
+                                                                       peltier) -> None:
+    calibration = fitted_calibration(peltier)
     path = tmp_path / 'calibration.yaml'
     calibration.save(path)
-    assert_same(Calibration.load(path), calibration)
+    loaded = Calibration.load(path)
+    assert_same(loaded, calibration)
+    assert (loaded.params.e_ss_c_per_w > 0).all() == peltier
     assert oct(path.stat().st_mode & 0o777) == oct(0o644)
     assert sorted(p.name for p in tmp_path.iterdir()) == ['calibration.yaml']
+    # e_ss is always written, zeros included
+    document = yaml.safe_load(path.read_text())
+    assert len(document['parameters']['e_ss_c_per_w']) == 12
+
+
+def test_a_file_written_before_the_peltier_term_loads_as_the_seeds_model(tmp_path) -> None:
+    document = fitted_calibration(peltier=False).to_document()
+    del document['parameters']['e_ss_c_per_w']
+    del document['quality']['peltier_term']
+    path = tmp_path / 'old.yaml'
+    path.write_text(yaml.safe_dump(document))
+    old = Calibration.load(path)
+    assert_array_equal(old.params.e_ss_c_per_w, np.zeros(SHAPE))
+    assert old.quality is not None
+    assert np.all(old.quality.peltier_term == PeltierTerm.OFF)
+    assert_same(old, fitted_calibration(peltier=False))
+    # a hand-edited file with e_ss but no peltier_term: fitted where e_ss > 0
+    document = fitted_calibration().to_document()
+    del document['quality']['peltier_term']
+    document['parameters']['e_ss_c_per_w'][0][0] = 0.0
+    path.write_text(yaml.safe_dump(document))
+    edited = Calibration.load(path)
+    assert edited.quality is not None
+    assert edited.quality.peltier_term[0, 0] == PeltierTerm.OFF
+    assert edited.quality.peltier_term[0, 1] == PeltierTerm.FITTED
 
 
 def test_the_shipped_seed_default_file_loads_and_matches_the_code() -> None:
@@ -97,10 +135,14 @@ def test_the_file_follows_the_documented_schema(tmp_path) -> None:
     assert list(document) == ['format', 'axes', 'segments_per_axis', 'rate_hz', 'provenance',
                               'parameters', 'quality']
     assert document['format'] == FORMAT and document['axes'] == 12
+    assert list(document['parameters']) == list(PARAMETERS)
+    assert list(document['quality']) == list(QUALITY)
     assert len(document['parameters']['b0_c_per_v']) == 12
     assert len(document['parameters']['b0_c_per_v'][0]) == 8
     assert document['quality']['method'][0][:4] == ['equation_error'] * 3 + ['output_error']
     assert document['quality']['method'][11][7] == 'fallback'
+    assert document['quality']['peltier_term'][2][1:4] == ['fitted', 'not_separable',
+                                                           'constrained']
 
 
 def edited(tmp_path, edit) -> pathlib.Path:
@@ -130,6 +172,14 @@ CORRUPTIONS = {
                                   -d['parameters']['b0_c_per_v'][4][4]), 'unstable'),
     'negative b_ss': (lambda d: set_at(d, 'parameters', 'b_ss_c_per_v', 1, 1, -98.4),
                       'b_ss_c_per_v must be > 0'),
+    'negative e_ss': (lambda d: set_at(d, 'parameters', 'e_ss_c_per_w', 6, 1, -0.5),
+                      'e_ss_c_per_w must be >= 0 at axis 6 segment 1'),
+    'nan e_ss': (lambda d: set_at(d, 'parameters', 'e_ss_c_per_w', 0, 4, math.nan),
+                 'e_ss_c_per_w is not finite at axis 0 segment 4'),
+    'short e_ss': (lambda d: d['parameters']['e_ss_c_per_w'].pop(), 'e_ss_c_per_w must be 12'),
+    'unknown parameter': (lambda d: d['parameters'].update(f_ss=[[0.0]]), 'unknown: f_ss'),
+    'bad peltier_term': (lambda d: set_at(d, 'quality', 'peltier_term', 1, 0, 'maybe'),
+                         'quality.peltier_term must hold fitted, off'),
     'short row': (lambda d: d['parameters']['b_ss_c_per_v'][5].pop(), '12 rows'),
     'text value': (lambda d: set_at(d, 'parameters', 'b_ss_c_per_v', 0, 7, 'x'),
                    'axis 0 segment 7 is not a number'),
@@ -222,6 +272,7 @@ def test_at_rate_converts_the_dynamics_and_keeps_provenance_and_quality() -> Non
     assert fast.quality is calibration.quality
     assert_allclose(fast.params.time_constant_s, calibration.params.time_constant_s, rtol=1e-12)
     assert_allclose(fast.params.b_ss_c_per_v, calibration.params.b_ss_c_per_v)
+    assert_array_equal(fast.params.e_ss_c_per_w, calibration.params.e_ss_c_per_w)
     back = fast.at_rate(50.0)
     assert_allclose(back.params.b1_c_per_v, calibration.params.b1_c_per_v, rtol=1e-12)
     assert calibration.at_rate(50.0) is calibration
@@ -234,9 +285,12 @@ def fake_identification(failed: tuple[int, int] | None) -> Identification:
         reason[failed] = FitFailure.NO_STEADY_STATE
     nan_where_failed = np.where(reason > 0, math.nan, 1.0)
     ones, counts = np.ones(SHAPE), np.full(SHAPE, 500, dtype=np.int64)
+    term = np.full(SHAPE, PeltierTerm.FITTED, dtype=np.uint8)
+    term[1, 1] = PeltierTerm.NOT_SEPARABLE
+    e_ss = np.where(term == PeltierTerm.FITTED, 8.0, 0.0)
     static = StaticFit(params.b_ss_c_per_v * 1.01 * nan_where_failed,
-                       params.d_ss_c_per_a2 * nan_where_failed, ones, ones * 0.1, counts,
-                       counts // 100, reason)
+                       params.d_ss_c_per_a2 * nan_where_failed, e_ss * nan_where_failed, ones,
+                       ones * 0.1, counts, counts // 100, reason, term, ones * 0.05)
     dynamic = DynamicFit(params.b0_c_per_v.copy(), params.b1_c_per_v.copy(), ones, ones * 0.07,
                          ones * 0.09, ones * 0.12, counts, np.ones(SHAPE, dtype=np.uint8),
                          np.zeros(SHAPE, dtype=np.uint8))
@@ -254,6 +308,20 @@ def test_a_calibration_from_identification_names_unfitted_segments(tmp_path) -> 
     assert calibration.params.b_ss_c_per_v[3, 5] == pytest.approx(98.4)
     assert calibration.params.b_ss_c_per_v[0, 0] == pytest.approx(98.4 * 1.01)
     assert calibration.quality.method[0, 0] == FitMethod.OUTPUT_ERROR
+    # e_ss comes from the fit, or with the rest from the fallback (the seed's: 0)
+    assert calibration.params.e_ss_c_per_w[0, 0] == 8.0
+    assert calibration.params.e_ss_c_per_w[1, 1] == 0.0
+    assert calibration.params.e_ss_c_per_w[3, 5] == 0.0
+    assert calibration.quality.peltier_term[0, 0] == PeltierTerm.FITTED
+    assert calibration.quality.peltier_term[1, 1] == PeltierTerm.NOT_SEPARABLE
+    assert calibration.quality.peltier_term[3, 5] == PeltierTerm.OFF
+    # a fallback with the term: its e_ss, and FITTED (what the fallback's own fit was)
+    other = discretise(98.4, 7.37, 3.0, 0.5, 50.0, e_ss_c_per_w=9.0)
+    with_term = Calibration.from_identification(fake_identification((3, 5)), 'bags/x',
+                                                fallback=other)
+    assert with_term.params.e_ss_c_per_w[3, 5] == 9.0
+    assert with_term.quality is not None
+    assert with_term.quality.peltier_term[3, 5] == PeltierTerm.FITTED
     path = tmp_path / 'fitted.yaml'
     calibration.save(path)
     assert_same(Calibration.load(path), calibration)

@@ -1,4 +1,5 @@
-"""The sensorless estimator: eq. 5, eq. 23, start-up, invalid samples, rates, decimation."""
+"""The sensorless estimator: eq. 5 and eq. 23 with the Peltier term, start-up, invalid samples,
+rates, decimation."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from ted_array_driver.errors import CalibrationError
 from ted_array_driver.estimation import (
     SEED_B_SS_C_PER_V,
     SEED_D_SS_C_PER_A2,
+    SEED_E_SS_C_PER_W,
     Decimator,
     DynamicEstimator,
     EstimatorParams,
@@ -33,32 +35,82 @@ SHAPE = DEFAULT_SHAPE.shape
 OK, HELD, INVALID = SegmentStatus.OK, SegmentStatus.HELD, SegmentStatus.INVALID
 
 
-def uniform_params(b_ss=100.0, d_ss=5.0, b0=50.0, b1=-49.0, rate_hz=50.0) -> EstimatorParams:
+def uniform_params(b_ss=100.0, d_ss=5.0, b0=50.0, b1=-49.0, rate_hz=50.0,
+                   e_ss=0.0) -> EstimatorParams:
     full = DEFAULT_SHAPE.full
-    return EstimatorParams(full(b_ss), full(d_ss), full(b0), full(b1), rate_hz)
+    return EstimatorParams(full(b_ss), full(d_ss), full(b0), full(b1), rate_hz,
+                           e_ss_c_per_w=full(e_ss))
 
 
 def random_params(seed: int, rate_hz: float = 50.0) -> EstimatorParams:
     rng = np.random.default_rng(seed)
     return discretise(rng.uniform(90, 106, SHAPE), rng.uniform(6, 9, SHAPE),
-                      rng.uniform(2, 4, SHAPE), rng.uniform(0.3, 0.7, SHAPE), rate_hz)
+                      rng.uniform(2, 4, SHAPE), rng.uniform(0.3, 0.7, SHAPE), rate_hz,
+                      e_ss_c_per_w=rng.uniform(6, 10, SHAPE))
+
+
+def peltier_of(joule: np.ndarray, seebeck: np.ndarray, current_a: float = 2.0) -> np.ndarray:
+    """A Q consistent with P at a fixed current: i duty V_S with duty = P / i^2 (heating)."""
+    return current_a * (joule / current_a**2) * seebeck
 
 
 def test_static_estimate_is_eq5_computed_by_hand() -> None:
     params = uniform_params(b_ss=100.0, d_ss=5.0)
-    temp = static_estimate(25.0, DEFAULT_SHAPE.full(2.0), DEFAULT_SHAPE.full(0.3), params)
+    temp = static_estimate(25.0, DEFAULT_SHAPE.full(2.0), DEFAULT_SHAPE.full(0.3), params,
+                           peltier_w=DEFAULT_SHAPE.full(0.6))
     assert temp.shape == SHAPE
     assert_allclose(temp, 25.0 + 5.0 * 2.0 + 100.0 * 0.3, rtol=0, atol=1e-12)   # 65 degC
+
+
+def test_static_estimate_with_the_peltier_term_is_computed_by_hand() -> None:
+    # i = 2 A at duty 0.5 against V_S = 0.3 V: P = 4 * 0.5 = 2 A^2, Q = 2 * 0.5 * 0.3 = 0.3 W.
+    # T = 25 + 5 * 2 + 9 * 0.3 + 100 * 0.3 = 25 + 10 + 2.7 + 30 = 67.7 degC
+    params = uniform_params(b_ss=100.0, d_ss=5.0, e_ss=9.0)
+    temp = static_estimate(25.0, DEFAULT_SHAPE.full(2.0), DEFAULT_SHAPE.full(0.3), params,
+                           peltier_w=DEFAULT_SHAPE.full(0.3))
+    assert_allclose(temp, 67.7, rtol=0, atol=1e-12)
+    # cooling: i = 2 A at duty -0.5 against V_S = -0.1 V: Q = 2 * -0.5 * -0.1 = +0.1 W.
+    # T = 25 + 5 * 2 + 9 * 0.1 + 100 * (-0.1) = 25.9 degC
+    cool = static_estimate(25.0, DEFAULT_SHAPE.full(2.0), DEFAULT_SHAPE.full(-0.1), params,
+                           peltier_w=DEFAULT_SHAPE.full(0.1))
+    assert_allclose(cool, 25.9, rtol=0, atol=1e-12)
 
 
 def test_static_estimate_broadcasts_over_a_recorded_sequence() -> None:
     params = random_params(1)
     joule = np.full((3, *SHAPE), 1.5)
+    peltier = np.full((3, *SHAPE), 0.4)
     seebeck = np.full((3, *SHAPE), 0.2)
     hx = np.array([22.0, 23.0, 24.0])
-    temp = static_estimate(hx[:, None, None], joule, seebeck, params)
-    assert_allclose(temp[2], 24.0 + params.d_ss_c_per_a2 * 1.5 + params.b_ss_c_per_v * 0.2,
-                    rtol=1e-14)
+    temp = static_estimate(hx[:, None, None], joule, seebeck, params, peltier_w=peltier)
+    assert_allclose(temp[2], 24.0 + params.d_ss_c_per_a2 * 1.5 + params.e_ss_c_per_w * 0.4
+                    + params.b_ss_c_per_v * 0.2, rtol=1e-14)
+
+
+def test_every_entry_point_requires_q_and_checks_its_shape() -> None:
+    params = uniform_params(e_ss=9.0)
+    joule, seebeck = DEFAULT_SHAPE.full(2.0), DEFAULT_SHAPE.full(0.3)
+    with pytest.raises(TypeError, match='peltier_w'):
+        static_estimate(25.0, joule, seebeck, params)   # type: ignore[call-arg]
+    with pytest.raises(ValueError, match='peltier_w'):
+        static_estimate(25.0, joule, seebeck, params, peltier_w=np.ones(8))
+    estimator = DynamicEstimator(params)
+    with pytest.raises(TypeError, match='peltier_w'):
+        estimator.step(25.0, joule, seebeck, None)   # type: ignore[call-arg]
+    with pytest.raises(ValueError, match='shape'):
+        estimator.step(25.0, joule, seebeck, peltier_w=np.ones((8, 12)))
+    with pytest.raises(ValueError, match='peltier_w must have shape'):
+        estimator_step(initial_state(), Measurement(25.0, joule, np.ones(8), seebeck,
+                                                    np.ones(SHAPE, dtype=bool)), params)
+    with pytest.raises(TypeError):   # the two-input Measurement no longer builds
+        Measurement(25.0, joule, seebeck, np.ones(SHAPE, dtype=bool))   # type: ignore[call-arg]
+    n = 3
+    with pytest.raises(TypeError, match='peltier_w'):
+        simulate(params, np.full(n, 25.0), np.zeros((n, *SHAPE)),   # type: ignore[call-arg]
+                 np.zeros((n, *SHAPE)))
+    with pytest.raises(ValueError, match='peltier_w'):
+        simulate(params, np.full(n, 25.0), np.zeros((n, *SHAPE)), np.zeros((n, *SHAPE)),
+                 peltier_w=np.zeros((n + 1, *SHAPE)))
 
 
 def test_seed_defaults_are_the_zero_order_hold_discretisation_of_eq20() -> None:
@@ -75,14 +127,42 @@ def test_seed_defaults_are_the_zero_order_hold_discretisation_of_eq20() -> None:
     assert_allclose(params.d0_c_per_a2, (1 - a1) * 7.37, rtol=1e-12)
     assert_allclose(params.time_constant_s, 3.0, rtol=1e-12)
     assert_allclose(params.alpha, 0.5, rtol=1e-12)
+    # the seed's eq. 5 has no Peltier term
+    assert SEED_E_SS_C_PER_W == 0.0
+    assert_array_equal(params.e_ss_c_per_w, 0.0)
+    assert_array_equal(params.e0_c_per_w, 0.0)
+    assert params.e_ss_c_per_w.shape == SHAPE
+
+
+def test_e_ss_defaults_to_zero_takes_a_scalar_and_must_not_be_negative() -> None:
+    full = DEFAULT_SHAPE.full
+    params = EstimatorParams(full(100.0), full(5.0), full(50.0), full(-49.0), 50.0)
+    assert_array_equal(params.e_ss_c_per_w, np.zeros(SHAPE))
+    scalar = EstimatorParams(full(100.0), full(5.0), full(50.0), full(-49.0), 50.0,
+                             e_ss_c_per_w=9.0)
+    assert_array_equal(scalar.e_ss_c_per_w, full(9.0))
+    assert_allclose(scalar.e0_c_per_w, scalar.c0 * 9.0, rtol=1e-15)
+    bad = full(9.0)
+    bad[4, 2] = -0.1
+    with pytest.raises(CalibrationError, match='e_ss_c_per_w must be >= 0 at axis 4 segment 2'):
+        EstimatorParams(full(100.0), full(5.0), full(50.0), full(-49.0), 50.0,
+                        e_ss_c_per_w=bad)
+    with pytest.raises(CalibrationError, match='differ in shape'):
+        EstimatorParams(full(100.0), full(5.0), full(50.0), full(-49.0), 50.0,
+                        e_ss_c_per_w=np.zeros((12, 4)))
+    with pytest.raises(CalibrationError, match='e_ss_c_per_w is not finite'):
+        EstimatorParams(full(100.0), full(5.0), full(50.0), full(-49.0), 50.0,
+                        e_ss_c_per_w=math.nan)
+    with pytest.raises(ValueError):
+        scalar.e_ss_c_per_w[0, 0] = 1.0   # read-only like the others
 
 
 def hand_state(temp_c: float, seebeck_v: float):
     state = initial_state()
     return state._replace(
         temp_c=DEFAULT_SHAPE.full(temp_c), last_seebeck_v=DEFAULT_SHAPE.full(seebeck_v),
-        last_joule_a2=DEFAULT_SHAPE.full(2.0), last_heat_exchanger_c=25.0,
-        status=np.full(SHAPE, OK, dtype=np.uint8))
+        last_joule_a2=DEFAULT_SHAPE.full(2.0), last_peltier_w=DEFAULT_SHAPE.full(0.3),
+        last_heat_exchanger_c=25.0, status=np.full(SHAPE, OK, dtype=np.uint8))
 
 
 def test_one_dynamic_step_is_eq23_computed_by_hand() -> None:
@@ -91,26 +171,71 @@ def test_one_dynamic_step_is_eq23_computed_by_hand() -> None:
     # T = 60 + 50 * (-0.25 + 0.32) - 49 * (-0.25 + 0.30) = 60 + 3.5 - 2.45 = 61.05
     params = uniform_params()
     measurement = Measurement(25.0, DEFAULT_SHAPE.full(2.0), DEFAULT_SHAPE.full(0.32),
-                              np.ones(SHAPE, dtype=bool))
+                              DEFAULT_SHAPE.full(0.32), np.ones(SHAPE, dtype=bool))
     pure = estimator_step(hand_state(60.0, 0.30), measurement, params)
     assert_allclose(pure.temp_c, 61.05, rtol=0, atol=1e-12)
     assert_array_equal(pure.status, OK)
     estimator = DynamicEstimator(params)
     estimator.set_state(hand_state(60.0, 0.30))
-    out = estimator.step(25.0, measurement.joule_a2, measurement.seebeck_v, measurement.valid)
+    out = estimator.step(25.0, measurement.joule_a2, measurement.seebeck_v, measurement.valid,
+                         peltier_w=measurement.peltier_w)
     assert_allclose(out.temp_c, 61.05, rtol=0, atol=1e-12)
+
+
+def test_one_dynamic_step_with_the_peltier_term_is_computed_by_hand() -> None:
+    # As above with e_ss 9 and Q 0.32 W (2 A at duty 0.5 against 0.32 V):
+    # a1 = 1 - (50 - 49) / 100 = 0.99, c0 = 0.01, e0 = c0 * 9 = 0.09
+    # e = (25 + 5 * 2 + 9 * 0.32 - 60) / 100 = (37.88 - 60) / 100 = -0.2212
+    # T = 60 + 50 * (-0.2212 + 0.32) - 49 * (-0.2212 + 0.30) = 60 + 4.94 - 3.8612 = 61.0788
+    params = uniform_params(e_ss=9.0)
+    assert_allclose(params.e0_c_per_w, 0.09, rtol=1e-12)
+    measurement = Measurement(25.0, DEFAULT_SHAPE.full(2.0), DEFAULT_SHAPE.full(0.32),
+                              DEFAULT_SHAPE.full(0.32), np.ones(SHAPE, dtype=bool))
+    pure = estimator_step(hand_state(60.0, 0.30), measurement, params)
+    assert_allclose(pure.temp_c, 61.0788, rtol=0, atol=1e-12)
+    assert_array_equal(pure.status, OK)
+    assert_array_equal(pure.last_peltier_w, 0.32)
+    estimator = DynamicEstimator(params)
+    estimator.set_state(hand_state(60.0, 0.30))
+    out = estimator.step(25.0, measurement.joule_a2, measurement.seebeck_v, measurement.valid,
+                         peltier_w=measurement.peltier_w)
+    assert_allclose(out.temp_c, 61.0788, rtol=0, atol=1e-12)
+    # A fresh segment starts from eq. 5 with the term: 25 + 10 + 2.88 + 32 = 69.88 degC.
+    fresh = DynamicEstimator(params).step(25.0, measurement.joule_a2, measurement.seebeck_v,
+                                          peltier_w=measurement.peltier_w)
+    assert_allclose(fresh.temp_c, 69.88, rtol=0, atol=1e-12)
+    first = estimator_step(initial_state(), measurement, params)
+    assert_allclose(first.temp_c, 69.88, rtol=0, atol=1e-12)
 
 
 def test_constant_inputs_give_the_static_estimate_from_the_first_step() -> None:
     rng = np.random.default_rng(2)
     params = random_params(2)
     joule, seebeck = rng.uniform(0, 6, SHAPE), rng.uniform(0, 0.8, SHAPE)
-    expected = static_estimate(27.0, joule, seebeck, params)
+    peltier = peltier_of(joule, seebeck)
+    expected = static_estimate(27.0, joule, seebeck, params, peltier_w=peltier)
     estimator = DynamicEstimator(params)
     for _ in range(300):
-        out = estimator.step(27.0, joule, seebeck)
+        out = estimator.step(27.0, joule, seebeck, peltier_w=peltier)
         assert_allclose(out.temp_c, expected, rtol=0, atol=1e-9)
         assert_array_equal(out.status, OK)
+
+
+def test_a_q_step_moves_the_estimate_with_the_pole_of_the_joule_heat() -> None:
+    # Q enters like P (heat into the plate through R_HE): a Q step of 1 W and a P step of
+    # e_ss / d_ss A^2 give the same response, approaching e_ss * 1 W with the time constant.
+    params = random_params(9)
+    n = 400
+    zeros = np.zeros((n, *SHAPE))
+    step = np.ones((n, *SHAPE))
+    step[0] = 0.0
+    by_q = simulate(params, np.full(n, 25.0), zeros, zeros, peltier_w=step).temp_c
+    by_p = simulate(params, np.full(n, 25.0), step * params.e_ss_c_per_w / params.d_ss_c_per_a2,
+                    zeros, peltier_w=zeros).temp_c
+    assert_allclose(by_q, by_p, rtol=0, atol=1e-9)
+    t = np.arange(n)[:, None, None] / params.rate_hz
+    analytic = 25.0 + params.e_ss_c_per_w * (1.0 - params.a1 ** (t * params.rate_hz))
+    assert_allclose(by_q, analytic, rtol=0, atol=1e-9)
 
 
 def v_step_response(params: EstimatorParams, duration_s: float, step_v: float) -> np.ndarray:
@@ -118,7 +243,8 @@ def v_step_response(params: EstimatorParams, duration_s: float, step_v: float) -
     n = int(round(duration_s * params.rate_hz)) + 1
     seebeck = np.full((n + 1, *SHAPE), step_v)
     seebeck[0] = 0.0   # one sample before t = 0 sets the equilibrium
-    result = simulate(params, np.full(n + 1, 25.0), np.zeros((n + 1, *SHAPE)), seebeck)
+    zeros = np.zeros((n + 1, *SHAPE))
+    result = simulate(params, np.full(n + 1, 25.0), zeros, seebeck, peltier_w=zeros)
     return result.temp_c[1:]
 
 
@@ -136,10 +262,14 @@ def test_a_seebeck_step_follows_the_continuous_model_at_every_sample() -> None:
 def test_rate_conversion_round_trips_50_to_200_to_50_hz() -> None:
     params = random_params(4)
     back = params.at_rate(200.0).at_rate(50.0)
-    for name in ('b_ss_c_per_v', 'd_ss_c_per_a2', 'b0_c_per_v', 'b1_c_per_v'):
+    for name in ('b_ss_c_per_v', 'd_ss_c_per_a2', 'e_ss_c_per_w', 'b0_c_per_v', 'b1_c_per_v'):
         assert_allclose(getattr(back, name), getattr(params, name), rtol=1e-12, atol=1e-12)
     assert back.rate_hz == 50.0
     assert params.at_rate(50.0) is params
+    # e_ss, like d_ss, does not depend on the rate; e0 = c0 e_ss does
+    fast = params.at_rate(200.0)
+    assert_array_equal(fast.e_ss_c_per_w, params.e_ss_c_per_w)
+    assert_allclose(fast.e0_c_per_w, fast.c0 * params.e_ss_c_per_w, rtol=1e-15)
 
 
 def test_converted_model_step_responses_match_at_common_sample_times() -> None:
@@ -148,13 +278,17 @@ def test_converted_model_step_responses_match_at_common_sample_times() -> None:
     assert_allclose(v_step_response(fast, 5.0, 0.3)[::4], v_step_response(params, 5.0, 0.3),
                     rtol=0, atol=1e-9)
     # A P step: the window ending at the first sample after t = 0 is the first with new P.
-    responses = []
-    for p in (params, fast):
-        n = int(round(5.0 * p.rate_hz)) + 1
-        joule = np.full((n, *SHAPE), 4.0)
-        joule[0] = 0.0
-        responses.append(simulate(p, np.full(n, 25.0), joule, np.zeros((n, *SHAPE))).temp_c)
-    assert_allclose(responses[1][::4], responses[0], rtol=0, atol=1e-9)
+    # The same for a Q step, and for both together.
+    for p_step, q_step in ((4.0, 0.0), (0.0, 1.2), (4.0, 1.2)):
+        responses = []
+        for p in (params, fast):
+            n = int(round(5.0 * p.rate_hz)) + 1
+            joule = np.full((n, *SHAPE), p_step)
+            peltier = np.full((n, *SHAPE), q_step)
+            joule[0] = peltier[0] = 0.0
+            responses.append(simulate(p, np.full(n, 25.0), joule, np.zeros((n, *SHAPE)),
+                                      peltier_w=peltier).temp_c)
+        assert_allclose(responses[1][::4], responses[0], rtol=0, atol=1e-9)
 
 
 def test_parameters_are_validated_and_name_the_bad_segment() -> None:
@@ -190,19 +324,20 @@ def run_with_gap(gap_steps: int, segment=(3, 5), max_hold_s: float = 0.1):
     params = random_params(6)
     estimator = DynamicEstimator(params, max_hold_s)
     joule, seebeck = rng.uniform(0, 6, SHAPE), rng.uniform(0, 0.8, SHAPE)
+    peltier = rng.uniform(0, 1.5, SHAPE)
     outputs = []
     for k in range(10 + gap_steps + 3):
         valid = np.ones(SHAPE, dtype=bool)
         v = seebeck + 0.01 * k   # a ramp, so that a held V_S differs from the live one
         if 10 <= k < 10 + gap_steps:
             valid[segment] = False
-        out = estimator.step(25.0, joule, v, valid)
+        out = estimator.step(25.0, joule, v, valid, peltier_w=peltier)
         outputs.append((out.temp_c.copy(), out.status.copy(), out.hold_steps.copy(), v))
-    return params, joule, outputs
+    return params, joule, peltier, outputs
 
 
 def test_a_short_gap_is_held_by_the_model_with_the_last_valid_seebeck_voltage() -> None:
-    params, joule, outputs = run_with_gap(3)
+    params, joule, peltier, outputs = run_with_gap(3)
     a, s = 3, 5
     temp = outputs[9][0][a, s]
     last_v = outputs[9][3][a, s]
@@ -212,6 +347,7 @@ def test_a_short_gap_is_held_by_the_model_with_the_last_valid_seebeck_voltage() 
         # eq. 23 with V_t = V_{t-1} = the last valid V_S
         temp = (params.a1[a, s] * temp + params.c0[a, s] * 25.0
                 + params.d0_c_per_a2[a, s] * joule[a, s]
+                + params.e0_c_per_w[a, s] * peltier[a, s]
                 + (params.b0_c_per_v[a, s] + params.b1_c_per_v[a, s]) * last_v)
         assert temp_k[a, s] == pytest.approx(temp, abs=1e-9)
         others = np.ones(SHAPE, dtype=bool)
@@ -221,41 +357,68 @@ def test_a_short_gap_is_held_by_the_model_with_the_last_valid_seebeck_voltage() 
 
 
 def test_a_gap_longer_than_max_hold_makes_the_segment_nan_then_reinitialises_it() -> None:
-    params, joule, outputs = run_with_gap(8)   # 50 Hz, 0.1 s: 5 samples may be held
+    params, joule, peltier, outputs = run_with_gap(8)   # 50 Hz, 0.1 s: 5 samples may be held
     a, s = 3, 5
     statuses = [outputs[k][1][a, s] for k in range(10, 18)]
     assert statuses == [HELD] * 5 + [INVALID] * 3
     assert all(math.isnan(outputs[k][0][a, s]) for k in range(15, 18))
     temp, status, hold, v = outputs[18]
     assert status[a, s] == OK and hold[a, s] == 0
-    expected = static_estimate(25.0, joule, v, params)[a, s]   # re-initialised from eq. 5
+    # re-initialised from eq. 5
+    expected = static_estimate(25.0, joule, v, params, peltier_w=peltier)[a, s]
     assert temp[a, s] == pytest.approx(expected, abs=1e-9)
 
 
 def test_a_nan_seebeck_voltage_is_an_invalid_sample_even_if_flagged_valid() -> None:
     estimator = DynamicEstimator(uniform_params())
     seebeck = DEFAULT_SHAPE.full(0.3)
-    estimator.step(25.0, DEFAULT_SHAPE.full(1.0), seebeck)
+    peltier = DEFAULT_SHAPE.full(0.15)
+    estimator.step(25.0, DEFAULT_SHAPE.full(1.0), seebeck, peltier_w=peltier)
     seebeck[0, 0] = math.nan
-    out = estimator.step(25.0, DEFAULT_SHAPE.full(1.0), seebeck, np.ones(SHAPE, dtype=bool))
+    out = estimator.step(25.0, DEFAULT_SHAPE.full(1.0), seebeck, np.ones(SHAPE, dtype=bool),
+                         peltier_w=peltier)
     assert out.status[0, 0] == HELD and np.isfinite(out.temp_c[0, 0])
     assert np.count_nonzero(out.status == OK) == 95
 
 
+def test_a_nan_q_holds_the_segment_with_its_last_finite_q_like_a_nan_p() -> None:
+    # b_ss 100, d_ss 5, e_ss 9, P 2, Q 0.3, V 0.3, T_C 25: static 25 + 10 + 2.7 + 30 = 67.7.
+    params = uniform_params(e_ss=9.0)
+    estimator = DynamicEstimator(params)
+    joule, seebeck = DEFAULT_SHAPE.full(2.0), DEFAULT_SHAPE.full(0.3)
+    peltier = DEFAULT_SHAPE.full(0.3)
+    state = initial_state()
+    for k in range(3):
+        q = peltier.copy()
+        if k > 0:
+            q[2, 6] = math.nan
+        out = estimator.step(25.0, joule, seebeck, peltier_w=q)
+        state = estimator_step(state, Measurement(25.0, joule, q, seebeck,
+                                                  np.ones(SHAPE, dtype=bool)), params)
+        assert_array_equal(out.status, state.status)
+        assert_allclose(out.temp_c, state.temp_c, rtol=0, atol=1e-12)
+    assert out.status[2, 6] == HELD and out.hold_steps[2, 6] == 2
+    assert np.count_nonzero(out.status == OK) == 95
+    # held with the last finite Q (and V_S): still at the static equilibrium, not at Q = 0
+    assert_allclose(out.temp_c, 67.7, rtol=0, atol=1e-9)
+    assert state.last_peltier_w[2, 6] == 0.3
+
+
 def test_a_nan_heat_exchanger_temperature_holds_every_segment_then_invalidates_all() -> None:
-    estimator = DynamicEstimator(uniform_params(), max_hold_s=0.04)   # 2 samples at 50 Hz
+    estimator = DynamicEstimator(uniform_params(e_ss=9.0), max_hold_s=0.04)   # 2 at 50 Hz
     joule, seebeck = DEFAULT_SHAPE.full(1.0), DEFAULT_SHAPE.full(0.3)
-    estimator.step(25.0, joule, seebeck)
-    held = estimator.step(math.nan, joule, seebeck)
+    q = DEFAULT_SHAPE.full(0.2)   # e_ss * Q = 1.8 degC
+    estimator.step(25.0, joule, seebeck, peltier_w=q)
+    held = estimator.step(math.nan, joule, seebeck, peltier_w=q)
     assert_array_equal(held.status, HELD)
-    assert_allclose(held.temp_c, 25.0 + 5.0 + 30.0, atol=1e-9)   # held T_C: still static
-    estimator.step(math.nan, joule, seebeck)
-    out = estimator.step(math.nan, joule, seebeck)
+    assert_allclose(held.temp_c, 25.0 + 5.0 + 1.8 + 30.0, atol=1e-9)   # held T_C: static
+    estimator.step(math.nan, joule, seebeck, peltier_w=q)
+    out = estimator.step(math.nan, joule, seebeck, peltier_w=q)
     assert_array_equal(out.status, INVALID)
     assert np.all(np.isnan(out.temp_c))
-    out = estimator.step(26.0, joule, seebeck)
+    out = estimator.step(26.0, joule, seebeck, peltier_w=q)
     assert_array_equal(out.status, OK)
-    assert_allclose(out.temp_c, 26.0 + 5.0 + 30.0, atol=1e-9)
+    assert_allclose(out.temp_c, 26.0 + 5.0 + 1.8 + 30.0, atol=1e-9)
 
 
 def test_a_segment_never_valid_stays_invalid_and_nan() -> None:
@@ -263,24 +426,31 @@ def test_a_segment_never_valid_stays_invalid_and_nan() -> None:
     valid = np.ones(SHAPE, dtype=bool)
     valid[11, 7] = False
     for _ in range(20):
-        out = estimator.step(25.0, DEFAULT_SHAPE.full(1.0), DEFAULT_SHAPE.full(0.3), valid)
+        out = estimator.step(25.0, DEFAULT_SHAPE.full(1.0), DEFAULT_SHAPE.full(0.3), valid,
+                             peltier_w=DEFAULT_SHAPE.full(0.15))
     assert out.status[11, 7] == INVALID and math.isnan(out.temp_c[11, 7])
     assert out.hold_steps[11, 7] == 20
 
 
 def test_estimator_outputs_are_read_only_views() -> None:
     estimator = DynamicEstimator(uniform_params())
-    out = estimator.step(25.0, DEFAULT_SHAPE.full(1.0), DEFAULT_SHAPE.full(0.3))
+    out = estimator.step(25.0, DEFAULT_SHAPE.full(1.0), DEFAULT_SHAPE.full(0.3),
+                         peltier_w=DEFAULT_SHAPE.full(0.15))
     with pytest.raises(ValueError):
         out.temp_c[0, 0] = 0.0
 
 
 def test_estimator_rejects_inputs_of_the_wrong_shape() -> None:
     estimator = DynamicEstimator(uniform_params())
+    q = DEFAULT_SHAPE.full(0.15)
     with pytest.raises(ValueError, match='shape'):
-        estimator.step(25.0, np.ones(8), DEFAULT_SHAPE.full(0.3))
+        estimator.step(25.0, np.ones(8), DEFAULT_SHAPE.full(0.3), peltier_w=q)
     with pytest.raises(ValueError, match='shape'):
-        estimator.step(25.0, DEFAULT_SHAPE.full(1.0), DEFAULT_SHAPE.full(0.3), np.ones((8, 12)))
+        estimator.step(25.0, DEFAULT_SHAPE.full(1.0), DEFAULT_SHAPE.full(0.3), np.ones((8, 12)),
+                       peltier_w=q)
+    with pytest.raises(ValueError, match='shape'):
+        estimator.step(25.0, DEFAULT_SHAPE.full(1.0), DEFAULT_SHAPE.full(0.3),
+                       peltier_w=np.ones(SHAPE[::-1]))
 
 
 @settings(max_examples=40, deadline=None)
@@ -295,13 +465,16 @@ def test_the_in_place_estimator_agrees_with_the_pure_step_function(
     state = initial_state()
     for k in range(40):
         joule, seebeck = rng.uniform(0, 6, SHAPE), rng.uniform(0, 0.8, SHAPE)
+        peltier = rng.uniform(0, 1.5, SHAPE)
         seebeck[rng.random(SHAPE) < nan_rate] = math.nan
         joule[rng.random(SHAPE) < nan_rate] = math.nan
+        peltier[rng.random(SHAPE) < nan_rate] = math.nan
         bursty = (k // 5) % 2 == 1   # alternate clean and faulty stretches
         valid = rng.random(SHAPE) >= (fault_rate if bursty else 0.0)
         hx = math.nan if rng.random() < hx_nan_rate else 25.0 + 0.1 * k
-        out = estimator.step(hx, joule, seebeck, valid)
-        state = estimator_step(state, Measurement(hx, joule, seebeck, valid), params, max_hold_s)
+        out = estimator.step(hx, joule, seebeck, valid, peltier_w=peltier)
+        state = estimator_step(state, Measurement(hx, joule, peltier, seebeck, valid), params,
+                               max_hold_s)
         assert_array_equal(out.status, state.status)
         assert_array_equal(out.hold_steps, state.hold_steps)
         assert_allclose(out.temp_c, state.temp_c, rtol=1e-12, atol=1e-9, equal_nan=True)
@@ -314,11 +487,12 @@ def test_simulate_equals_stepping_the_estimator() -> None:
     n = 50
     hx = 25.0 + rng.normal(0, 0.1, n)
     joule, seebeck = rng.uniform(0, 6, (n, *SHAPE)), rng.uniform(0, 0.8, (n, *SHAPE))
+    peltier = rng.uniform(0, 1.5, (n, *SHAPE))
     valid = rng.random((n, *SHAPE)) > 0.1
-    result = simulate(params, hx, joule, seebeck, valid)
+    result = simulate(params, hx, joule, seebeck, valid, peltier_w=peltier)
     estimator = DynamicEstimator(params)
     for t in range(n):
-        out = estimator.step(hx[t], joule[t], seebeck[t], valid[t])
+        out = estimator.step(hx[t], joule[t], seebeck[t], valid[t], peltier_w=peltier[t])
         assert_allclose(result.temp_c[t], out.temp_c, rtol=0, atol=0, equal_nan=True)
         assert_array_equal(result.status[t], out.status)
 
@@ -338,6 +512,32 @@ def test_decimation_computes_joule_heat_over_the_window_not_from_the_means() -> 
     results = [online.push(seebeck[k], current[k], duty[k]) for k in range(4)]
     assert results[:3] == [None, None, None] and results[3] is not None
     assert_allclose(results[3].joule_a2, [[2.875]], rtol=1e-14)
+
+
+def test_decimation_computes_the_peltier_work_over_the_window_not_from_the_means() -> None:
+    shape = ArrayShape(1, 1)
+    current = np.array([1.0, 2.0, 3.0, 4.0]).reshape(4, 1, 1)
+    duty = np.array([0.5, -0.5, 1.0, 0.0]).reshape(4, 1, 1)
+    seebeck = np.array([0.1, -0.2, 0.3, 0.4]).reshape(4, 1, 1)
+    # mean(i d V) = (0.05 + 0.2 + 0.9 + 0) / 4 = 0.2875 W; the cooling sample (d < 0, V < 0)
+    # adds, as it should; mean(i) mean(d) mean(V) = 2.5 * 0.25 * 0.15 = 0.09375 W would not.
+    window = decimate(seebeck, current, duty, factor=4)
+    assert_allclose(window.peltier_w, [[[0.2875]]], rtol=1e-14)
+    online = Decimator(4, shape)
+    results = [online.push(seebeck[k], current[k], duty[k]) for k in range(4)]
+    assert results[3] is not None
+    assert_allclose(results[3].peltier_w, [[0.2875]], rtol=1e-14)
+    # over the same usable samples as P: drop the third one (0.9 W) and a NaN V_S
+    valid = np.array([True, True, False, True]).reshape(4, 1, 1)
+    partial = decimate(seebeck, current, duty, valid, factor=4)
+    assert_allclose(partial.peltier_w, [[[(0.05 + 0.2 + 0.0) / 3]]], rtol=1e-14)
+    assert_allclose(partial.joule_a2, [[[(0.5 + 2.0 + 0.0) / 3]]], rtol=1e-14)
+    seebeck[0] = math.nan
+    nan_v = decimate(seebeck, current, duty, valid, factor=4, min_valid=2)
+    assert_allclose(nan_v.peltier_w, [[[(0.2 + 0.0) / 2]]], rtol=1e-14)
+    assert_allclose(nan_v.joule_a2, [[[(2.0 + 0.0) / 2]]], rtol=1e-14)
+    invalid = decimate(seebeck, current, duty, valid, factor=4)   # 2 of 4: not a majority
+    assert not invalid.valid[0, 0, 0] and math.isnan(invalid.peltier_w[0, 0, 0])
 
 
 def test_a_window_is_valid_with_a_strict_majority_of_usable_samples() -> None:
@@ -368,7 +568,7 @@ def test_the_online_decimator_matches_the_offline_one() -> None:
                                                         valid[k])) is not None]
     assert len(windows) == n // 4
     for m, window in enumerate(windows):
-        for name in ('seebeck_v', 'joule_a2', 'duty'):
+        for name in ('seebeck_v', 'joule_a2', 'peltier_w', 'duty'):
             assert_allclose(getattr(window, name), getattr(offline, name)[m], rtol=1e-12,
                             equal_nan=True)
         assert_array_equal(window.valid, offline.valid[m])
@@ -382,5 +582,16 @@ def test_decimated_windows_feed_the_estimator() -> None:
     for _ in range(8):
         window = decimator.push(seebeck, current, duty)
         if window is not None:
-            out = estimator.step(25.0, window.joule_a2, window.seebeck_v, window.valid)
+            out = estimator.step(25.0, window.joule_a2, window.seebeck_v, window.valid,
+                                 peltier_w=window.peltier_w)
     assert_allclose(out.temp_c, 25.0 + 7.37 * 2.0 + 98.4 * 0.3, atol=1e-9)   # P = 4 * 0.5
+    # with e_ss: Q = 2 * -0.5 * 0.3 = -0.3 W (a TED driven against its own EMF)
+    fitted = discretise(98.4, 7.37, 3.0, 0.5, 50.0, e_ss_c_per_w=9.0)
+    decimator, estimator = Decimator(4), DynamicEstimator(fitted)
+    for _ in range(8):
+        window = decimator.push(seebeck, current, duty)
+        if window is not None:
+            assert_allclose(window.peltier_w, -0.3, rtol=1e-14)
+            out = estimator.step(25.0, window.joule_a2, window.seebeck_v, window.valid,
+                                 peltier_w=window.peltier_w)
+    assert_allclose(out.temp_c, 25.0 + 7.37 * 2.0 - 9.0 * 0.3 + 98.4 * 0.3, atol=1e-9)

@@ -36,6 +36,7 @@ def readings(i: int) -> BoardReadings:
     msg.current_a = [0.5] * n
     msg.duty = [0.25] * n
     msg.joule_a2 = [0.0625] * n
+    msg.peltier_w = [0.01] * n
     msg.valid = [1] * n
     return msg
 

@@ -1,0 +1,155 @@
+"""The driver node in-process against the sim node: ROS interface and bad input."""
+
+from __future__ import annotations
+
+import math
+import re
+import time
+
+import numpy as np
+import pytest
+from rcl_interfaces.msg import ParameterType
+from rclpy.action import ActionClient
+from rclpy.parameter import Parameter
+from std_srvs.srv import SetBool
+from ted_array_msgs.action import SetTendons
+from ted_array_msgs.msg import ArrayState, SegmentTemperatures, TendonGoals
+
+
+def wait_future(future, timeout_s: float = 20.0):
+    deadline = time.monotonic() + timeout_s
+    while not future.done():
+        assert time.monotonic() < deadline, 'future not done in time'
+        time.sleep(0.01)
+    return future.result()
+
+
+def test_the_driver_publishes_every_cycle_with_every_board_ok(hand) -> None:
+    state = hand.wait_for(lambda s: s.cycle > 20)
+    assert (state.axes, state.segments_per_axis) == (12, 8)
+    assert list(state.board_status) == [ArrayState.BOARD_OK] * 12
+    assert len(state.temperature_c) == 96 and all(math.isfinite(t) for t in state.temperature_c)
+    assert state.enabled and state.feedback == 'dynamic'
+
+
+def test_a_tendon_goal_on_the_topic_is_taken_up(hand) -> None:
+    pub = hand.probe.create_publisher(TendonGoals, 'tendon_goals', 10)
+    hand.wait_for(lambda s: pub.get_subscription_count() > 0 or True)
+    for _ in range(5):
+        pub.publish(TendonGoals(axis=[2, 7], hot_segments=[3, 1]))
+        time.sleep(0.05)
+    state = hand.wait_for(lambda s: s.goal_hot_segments[2] == 3)
+    assert state.goal_hot_segments[7] == 1
+
+
+@pytest.mark.parametrize('axis, counts', [
+    ([12], [1]), ([0], [9]), ([0, 1], [1]), ([3, 3], [1, 2])])
+def test_a_malformed_goal_message_changes_nothing(hand, axis, counts) -> None:
+    pub = hand.probe.create_publisher(TendonGoals, 'tendon_goals', 10)
+    for _ in range(5):
+        pub.publish(TendonGoals(axis=axis, hot_segments=counts))
+        time.sleep(0.05)
+    time.sleep(0.2)
+    assert not any(hand.states[-1].goal_hot_segments)
+
+
+def test_set_tendons_succeeds_when_the_tendon_has_its_count(hand) -> None:
+    client = ActionClient(hand.probe, SetTendons, 'set_tendons')
+    assert client.wait_for_server(timeout_sec=5.0)
+    feedback = []
+    handle = wait_future(client.send_goal_async(
+        SetTendons.Goal(axis=[4], hot_segments=[2], timeout_s=30.0),
+        feedback_callback=lambda f: feedback.append(f.feedback.hot_segments[0])))
+    assert handle.accepted
+    result = wait_future(handle.get_result_async(), 40.0).result
+    assert result.success, result.message
+    assert list(result.hot_segments) == [2]
+    assert feedback and max(feedback) <= 2
+    state = hand.states[-1]
+    assert state.hot_segments[4] == 2
+    assert sum(p == ArrayState.PHASE_HOT for p in state.phase[32:40]) == 2
+
+
+@pytest.mark.parametrize('goal', [
+    SetTendons.Goal(axis=[12], hot_segments=[1]), SetTendons.Goal(axis=[0], hot_segments=[9]),
+    SetTendons.Goal(axis=[0, 1], hot_segments=[1]), SetTendons.Goal(axis=[], hot_segments=[]),
+    SetTendons.Goal(axis=[0], hot_segments=[1], timeout_s=-1.0)])
+def test_an_invalid_action_goal_is_rejected(hand, goal) -> None:
+    client = ActionClient(hand.probe, SetTendons, 'set_tendons')
+    assert client.wait_for_server(timeout_sec=5.0)
+    handle = wait_future(client.send_goal_async(goal))
+    assert not handle.accepted
+    assert not any(hand.states[-1].goal_hot_segments)
+
+
+def test_enable_false_zeroes_every_duty_and_true_resumes(hand) -> None:
+    client = hand.probe.create_client(SetBool, 'enable')
+    assert client.wait_for_service(timeout_sec=5.0)
+    pub = hand.probe.create_publisher(TendonGoals, 'tendon_goals', 10)
+    pub.publish(TendonGoals(axis=list(range(12)), hot_segments=[8] * 12))
+    hand.wait_for(lambda s: any(d > 0 for d in s.duty))
+    assert wait_future(client.call_async(SetBool.Request(data=False))).success
+    state = hand.wait_for(lambda s: not s.enabled)
+    assert not any(state.duty)
+    hand.wait_for(lambda s: all(b == ArrayState.BOARD_DISABLED for b in s.board_status))
+    assert not hand.sim.sim.firmware.applied_duty.any()
+    assert wait_future(client.call_async(SetBool.Request(data=True))).success
+    hand.wait_for(lambda s: s.enabled and any(d > 0 for d in s.duty))
+
+
+@pytest.mark.parametrize('name, value, reason', [
+    ('kp_per_c', -1.0, 'out of range'),           # the descriptor's range, checked by rclpy
+    ('feedback', 'psychic', 'one of'),
+    ('cold_setpoint_c', 95.0, 'cold setpoint'),
+    ('max_temp_c', float('nan'), 'NaN|out of range'),
+    ('hot_setpoint_c', 115.0, 'below max_temp_c'),
+])
+def test_an_invalid_parameter_change_is_rejected_with_its_reason(hand, name, value,
+                                                                  reason) -> None:
+    before = hand.driver.get_parameter(name).value
+    result = hand.driver.set_parameters([Parameter(name, value=value)])[0]
+    assert not result.successful and re.search(reason, result.reason), result.reason
+    assert hand.driver.get_parameter(name).value == before
+    assert hand.driver.config.parameters[name] == before
+
+
+def test_a_read_only_parameter_cannot_change(hand) -> None:
+    result = hand.driver.set_parameters([Parameter('can_channel', value='can9')])[0]
+    assert not result.successful
+
+
+def test_a_valid_parameter_change_reaches_the_controller(hand) -> None:
+    result = hand.driver.set_parameters([Parameter('kp_per_c', value=0.05)])[0]
+    assert result.successful
+    assert hand.driver.core.controller.params.kp_per_c == 0.05
+
+
+@pytest.mark.parametrize('values, shape', [
+    ([float('inf')] * 96, (12, 8)), ([200.0] * 96, (12, 8)), ([60.0] * 95, (12, 8)),
+    ([60.0] * 96, (8, 12))])
+def test_garbage_on_setpoint_override_is_rejected(hand, values, shape) -> None:
+    pub = hand.probe.create_publisher(SegmentTemperatures, 'setpoint_override', 10)
+    for _ in range(5):
+        pub.publish(SegmentTemperatures(axes=shape[0], segments_per_axis=shape[1],
+                                        temperature_c=values))
+        time.sleep(0.05)
+    time.sleep(0.2)
+    assert np.isnan(hand.driver.core._override_c).all()
+
+
+def test_a_setpoint_override_sets_that_segment_setpoint(hand) -> None:
+    pub = hand.probe.create_publisher(SegmentTemperatures, 'setpoint_override', 10)
+    values = [math.nan] * 96
+    values[10] = 55.0
+    for _ in range(5):
+        pub.publish(SegmentTemperatures(axes=12, segments_per_axis=8, temperature_c=values))
+        time.sleep(0.05)
+    state = hand.wait_for(lambda s: abs(s.setpoint_c[10] - 55.0) < 1e-3)
+    assert state.setpoint_c[11] != pytest.approx(55.0)
+
+
+def test_parameters_are_declared_with_descriptions_and_ranges(hand) -> None:
+    desc = hand.driver.describe_parameter('kp_per_c')
+    assert desc.description and desc.type == ParameterType.PARAMETER_DOUBLE
+    assert desc.floating_point_range[0].from_value == 0.0
+    assert hand.driver.describe_parameter('can_interface').read_only

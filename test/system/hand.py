@@ -1,0 +1,211 @@
+"""System-test harness: the sim and the driver as separate processes, and a probe.
+
+The processes are the installed executables (what `ros2 run` starts), talking CAN over
+udp_multicast inside the test's private network namespace and DDS on localhost. The probe
+is an rclpy node in the test process that sees what a user sees (state, truth,
+/diagnostics) and injects faults through the sim's inject_fault service, raw frames on the
+bus, and signals.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import threading
+import time
+import uuid
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from support import Proc
+from ted_array_msgs.msg import ArrayState, SimTruth, TendonGoals
+from ted_array_msgs.srv import InjectFault
+
+AXES, SEGMENTS = 12, 8
+
+
+def ros_args(params: dict[str, Any]) -> list[str]:
+    out = ['--ros-args']
+    for key, value in params.items():
+        if isinstance(value, bool):
+            value = 'true' if value else 'false'
+        elif isinstance(value, (list, tuple)):
+            value = '[' + ','.join(str(v) for v in value) + ']'
+        out += ['-p', f'{key}:={value}']
+    return out
+
+
+@dataclass
+class Seen:
+    """What the probe received, with receive times (time.time(), the ROS clock)."""
+
+    states: list[tuple[float, ArrayState]] = field(default_factory=list)
+    truths: list[tuple[float, SimTruth]] = field(default_factory=list)
+    diagnostics: list[DiagnosticArray] = field(default_factory=list)
+
+
+class SystemHand:
+    """Sim + driver processes and a probe node; everything torn down by close()."""
+
+    def __init__(self, driver: dict[str, Any] | None = None,
+                 sim: dict[str, Any] | None = None) -> None:
+        self.channel = f'239.{np.random.randint(80, 250)}.{np.random.randint(1, 250)}.' \
+                       f'{np.random.randint(1, 250)}'
+        self.can = {'can_interface': 'udp_multicast', 'can_channel': self.channel}
+        self.driver_params = {**self.can, **(driver or {})}
+        self.sim_params = {**self.can, 'truth_rate_hz': 100.0, **(sim or {})}
+        self.context = Context()
+        rclpy.init(context=self.context)
+        self.node = Node(f'probe_{uuid.uuid4().hex[:6]}', context=self.context)
+        self.seen = Seen()
+        self._lock = threading.Lock()
+        self.node.create_subscription(ArrayState, 'state', self._on_state, 200)
+        self.node.create_subscription(SimTruth, 'truth', self._on_truth, 200)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics',
+                                      self.seen.diagnostics.append, 10)
+        self.goals = self.node.create_publisher(TendonGoals, 'tendon_goals', 10)
+        self.fault_client = self.node.create_client(InjectFault, 'inject_fault')
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._stop = threading.Event()
+        self._spinner = threading.Thread(target=self._spin, daemon=True)
+        self._spinner.start()
+        self.sim: Proc | None = None
+        self.driver: Proc | None = None
+        self.finished: list[Any] = []
+
+    # -- ROS side ---------------------------------------------------------------------------
+
+    def _spin(self) -> None:
+        while not self._stop.is_set():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def _on_state(self, msg: ArrayState) -> None:
+        with self._lock:
+            self.seen.states.append((time.time(), msg))
+
+    def _on_truth(self, msg: SimTruth) -> None:
+        with self._lock:
+            self.seen.truths.append((time.time(), msg))
+
+    def states_since(self, t: float) -> list[ArrayState]:
+        with self._lock:
+            return [m for ts, m in self.seen.states if ts >= t]
+
+    def truths_since(self, t: float) -> list[SimTruth]:
+        with self._lock:
+            return [m for ts, m in self.seen.truths if ts >= t]
+
+    def last_state(self, since: float = 0.0) -> ArrayState | None:
+        with self._lock:
+            if not self.seen.states or self.seen.states[-1][0] < since:
+                return None
+            return self.seen.states[-1][1]
+
+    def wait_state(self, predicate: Callable[[ArrayState], bool], timeout_s: float = 30.0,
+                   what: str = 'condition', since: float | None = None) -> ArrayState:
+        """Wait for a state (received after ``since``, default: now) that satisfies it."""
+        since = time.time() if since is None else since
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            state = self.last_state(since)
+            if state is not None and predicate(state):
+                return state
+            time.sleep(0.02)
+        raise AssertionError(f'{what} not met within {timeout_s} s; driver stderr:\n'
+                             f'{self.driver.output()[1][-3000:] if self.driver else ""}')
+
+    def set_goals(self, axes: list[int], counts: list[int]) -> None:
+        for _ in range(3):
+            self.goals.publish(TendonGoals(axis=axes, hot_segments=counts))
+            time.sleep(0.03)
+
+    def inject(self, fault: int, axis: int = 255, segment: int = 255, value: float = 0.0,
+               duration_s: float = 0.0) -> InjectFault.Response:
+        assert self.fault_client.wait_for_service(timeout_sec=10.0), 'no inject_fault service'
+        future = self.fault_client.call_async(InjectFault.Request(
+            fault=fault, axis=axis, segment=segment, value=value, duration_s=duration_s))
+        deadline = time.monotonic() + 10.0
+        while not future.done():
+            assert time.monotonic() < deadline, 'inject_fault did not answer'
+            time.sleep(0.01)
+        response = future.result()
+        assert response.success, response.message
+        return response
+
+    def diagnostic_values(self, name_part: str) -> dict[str, str]:
+        """Key/values of the newest /diagnostics status whose name contains ``name_part``."""
+        for array in reversed(self.seen.diagnostics):
+            for status in array.status:
+                if name_part in status.name:
+                    return {kv.key: kv.value for kv in status.values}
+        return {}
+
+    # -- processes ----------------------------------------------------------------------------
+
+    def start_sim(self, **extra: Any) -> Proc:
+        self.sim = Proc.executable('sim', *ros_args({**self.sim_params, **extra}))
+        return self.sim
+
+    def start_driver(self, **extra: Any) -> Proc:
+        self.driver = Proc.executable('driver', *ros_args({**self.driver_params, **extra}))
+        return self.driver
+
+    def start(self) -> SystemHand:
+        self.start_sim()
+        self.start_driver()
+        self.wait_state(lambda s: s.cycle > 10 and all(
+            b == ArrayState.BOARD_OK for b in s.board_status), 30.0, 'every board ok')
+        # Let discovery finish, so that the probe sees every topic from now on.
+        deadline = time.monotonic() + 10.0
+        while not self.truths_since(time.time() - 0.2) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        return self
+
+    def kill(self, proc: Proc | None, sig: int = signal.SIGKILL) -> float:
+        assert proc is not None
+        t = time.time()
+        proc.popen.send_signal(sig)
+        proc.popen.wait(10)
+        return t
+
+    def close(self) -> None:
+        for proc in (self.driver, self.sim):
+            if proc is not None and proc.alive():
+                self.finished.append(proc.stop(signal.SIGINT))
+        self._stop.set()
+        self._spinner.join(timeout=5.0)
+        self.node.destroy_node()
+        self.executor.shutdown(timeout_sec=1.0)
+        self.context.try_shutdown()
+
+
+def segment_temps(msg: ArrayState | SimTruth) -> np.ndarray:
+    values = msg.temperature_c if isinstance(msg, ArrayState) else msg.sma_temperature_c
+    return np.asarray(values, dtype=np.float64).reshape(AXES, SEGMENTS)
+
+
+def estimate_error_c(hand: SystemHand, since: float) -> tuple[float, float]:
+    """RMS and max |estimate - truth| over the states since ``since`` (nearest truth)."""
+    with hand._lock:
+        states = [(t, m) for t, m in hand.seen.states if t >= since]
+        truths = [(m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec, m)
+                  for _, m in hand.seen.truths]
+    if not states or not truths:
+        return math.nan, math.nan
+    tt = np.array([t for t, _ in truths])
+    errors = []
+    for _, state in states:
+        stamp = state.header.stamp.sec + 1e-9 * state.header.stamp.nanosec
+        truth = truths[int(np.clip(np.searchsorted(tt, stamp), 0, len(tt) - 1))][1]
+        errors.append(segment_temps(state) - segment_temps(truth))
+    err = np.stack(errors)
+    err = err[np.isfinite(err)]
+    return float(np.sqrt(np.mean(err ** 2))), float(np.max(np.abs(err)))

@@ -1,0 +1,705 @@
+"""The calibrate tool: real bags (mcap and sqlite3) in, calibration files and reports out.
+
+The bags are synthesised from the extended eq. 23 with known per-segment parameters
+(test/calibration_bags.py) and written with rosbags, as the driver and the sim publish.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import re
+import shutil
+import signal
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+from calibration_bags import (
+    RATE_HZ,
+    READINGS,
+    START_NS,
+    TEMPERATURES,
+    Synthetic,
+    messages,
+    storage_file,
+    synthesise,
+    write_bag,
+)
+from numpy.testing import assert_allclose, assert_array_equal
+from rosbags.typesys.store import Typestore
+
+import ted_array_driver
+from ted_array_driver.bag import make_typestore
+from ted_array_driver.calibrate import (
+    ReadingsSeries,
+    ReferenceSeries,
+    align,
+    interpolate_reference,
+    main,
+)
+from ted_array_driver.calibration import Calibration
+from ted_array_driver.errors import CalibrationError
+from ted_array_driver.estimation import seed_params
+from ted_array_driver.geometry import ArrayShape
+from ted_array_driver.identification import FitMethod, PeltierTerm
+
+HELPER = Path(__file__).resolve().parents[1] / 'calibration_bags.py'
+SMALL = (2, 8)
+RESTLESS = ((0, 5), (1, 2))
+PNG = b'\x89PNG\r\n\x1a\n'
+Items = list[tuple[str, str, int, bytes]]
+
+
+@dataclass(frozen=True)
+class Run:
+    code: int
+    out: str
+    err: str
+
+
+def calibrate(*args: object) -> Run:
+    """Run the tool in-process as the console script would, capturing its output."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main([str(a) for a in args])
+    return Run(code, out.getvalue(), err.getvalue())
+
+
+def assert_refused(run: Run, output: Path, *phrases: str, notes: bool = False) -> str:
+    """Exit 2, one error line naming ``phrases``, no traceback, no output file."""
+    assert run.code == 2, run
+    lines = run.err.strip().splitlines()
+    errors = [line for line in lines if line.startswith('calibrate: error: ')]
+    assert len(errors) == 1, run.err
+    assert notes or lines == errors, run.err
+    assert 'Traceback' not in run.err
+    for phrase in phrases:
+        assert phrase in errors[0], errors[0]
+    assert not output.exists()
+    return errors[0]
+
+
+def cut(path: Path, fraction: float) -> None:
+    data = path.read_bytes()
+    path.write_bytes(data[:int(len(data) * fraction)])
+
+
+# --- fixtures ----------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope='module')
+def store() -> Typestore:
+    return make_typestore()
+
+
+@pytest.fixture(scope='module')
+def full() -> Synthetic:
+    return synthesise((12, 8), seed=0)
+
+
+@pytest.fixture(scope='module')
+def small() -> Synthetic:
+    return synthesise(SMALL, seed=1)
+
+
+@pytest.fixture(scope='module')
+def full_bags(tmp_path_factory: pytest.TempPathFactory, store: Typestore,
+              full: Synthetic) -> dict[str, Path]:
+    items = messages(store, full)
+    root = tmp_path_factory.mktemp('full')
+    return {storage: write_bag(root / storage, storage, store, items)
+            for storage in ('mcap', 'sqlite3')}
+
+
+@pytest.fixture(scope='module')
+def small_bags(tmp_path_factory: pytest.TempPathFactory, store: Typestore,
+               small: Synthetic) -> dict[str, Path]:
+    items = messages(store, small)
+    root = tmp_path_factory.mktemp('small')
+    return {storage: write_bag(root / storage, storage, store, items)
+            for storage in ('mcap', 'sqlite3')}
+
+
+@dataclass(frozen=True)
+class Calibrated:
+    bag: Path
+    output: Path
+    report: Path | None
+    run: Run
+
+
+@pytest.fixture(scope='module')
+def calibrations(tmp_path_factory: pytest.TempPathFactory,
+                 full_bags: dict[str, Path]) -> dict[str, Calibrated]:
+    """The full bag of each storage calibrated once; the mcap one with --report."""
+    done = {}
+    for storage, bag in full_bags.items():
+        root = tmp_path_factory.mktemp(f'out_{storage}')
+        output = root / 'calibration.yaml'
+        report = root / 'report' if storage == 'mcap' else None
+        extra = ['--report', report] if report else []
+        done[storage] = Calibrated(bag, output, report, calibrate(bag, '-o', output, *extra))
+    return done
+
+
+@pytest.fixture(params=['mcap', 'sqlite3'])
+def calibrated(request: pytest.FixtureRequest,
+               calibrations: dict[str, Calibrated]) -> Calibrated:
+    return calibrations[request.param]
+
+
+# --- recovering known parameters ---------------------------------------------------------------
+
+
+def test_a_bag_synthesised_from_eq23_calibrates_to_its_true_parameters(
+        calibrated: Calibrated, full: Synthetic) -> None:
+    assert calibrated.run.code == 0, calibrated.run.err
+    loaded = Calibration.load(calibrated.output)
+    p, q = loaded.params, loaded.quality
+    assert q is not None
+    assert not np.any(q.method == FitMethod.FALLBACK)
+    assert np.all(q.peltier_term == PeltierTerm.FITTED)
+    assert_allclose(p.b_ss_c_per_v, full.b_ss, rtol=0.005)
+    assert_allclose(p.d_ss_c_per_a2, full.d_ss, rtol=0.01)
+    assert_allclose(p.e_ss_c_per_w, full.e_ss, rtol=0.05)
+    assert_allclose(p.time_constant_s, full.tau_s, rtol=0.01)
+    assert_allclose(p.alpha, full.alpha, atol=0.005)
+    assert_allclose(p.b0_c_per_v, full.b0, rtol=0.01)
+    assert_allclose(p.b1_c_per_v, full.b1, rtol=0.01)
+    assert np.all(q.static_r2 > 0.999)
+
+
+def test_the_file_names_the_bag_the_rate_and_the_software(calibrated: Calibrated) -> None:
+    loaded = Calibration.load(calibrated.output)
+    assert loaded.provenance.source == str(calibrated.bag.resolve())
+    assert loaded.provenance.software_version == ted_array_driver.__version__
+    assert re.match(r'\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d\+00:00$', loaded.provenance.created)
+    assert loaded.rate_hz == RATE_HZ
+    assert 'e_ss_c_per_w:' in calibrated.output.read_text()
+
+
+def test_stdout_summarises_the_fit_and_lists_the_worst_segments(calibrated: Calibrated) -> None:
+    out = calibrated.run.out
+    assert 'fitted: 96 of 96 segments' in out
+    assert 'aligned: 6650 readings with a reference within 15 ms' in out
+    assert 'worst 8 segments by dynamic RMS:' in out
+    table = out.split('worst 8 segments by dynamic RMS:')[1].splitlines()
+    assert table[1].split()[:4] == ['axis', 'seg', 'b_ss', 'd_ss']
+    assert len([line for line in table if re.match(r'\s+\d+\s+\d+\s+\d', line)]) == 8
+    assert f'wrote {calibrated.output}' in out
+    assert calibrated.run.err == ''   # nothing to warn about, no progress bar off a terminal
+
+
+def test_the_report_holds_three_pngs_and_a_summary_of_every_segment(
+        calibrations: dict[str, Calibrated]) -> None:
+    calibrated = calibrations['mcap']
+    assert calibrated.report is not None
+    for name in ('static_fit.png', 'dynamic_validation.png', 'parameters.png'):
+        data = (calibrated.report / name).read_bytes()
+        assert data.startswith(PNG) and len(data) > 20_000, name
+    summary = (calibrated.report / 'summary.txt').read_text()
+    rows = summary.split('every segment')[1].splitlines()[2:]
+    assert len([r for r in rows if r.strip()]) == 96
+    pooled = float(re.search(r'pooled R\^2 ([\d.]+)', summary)[1])
+    assert pooled > 0.9999
+    cal, seed = re.search(r'calibrated median ([\d.]+) .*seed defaults median ([\d.]+)',
+                          summary).groups()
+    assert float(cal) < 0.1 < float(seed)   # the calibrated model tracks the true plant
+    assert sorted(p.name for p in calibrated.report.iterdir()) == [
+        'dynamic_validation.png', 'parameters.png', 'static_fit.png', 'summary.txt']
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_the_storage_file_of_a_bag_is_accepted_as_the_bag(
+        small_bags: dict[str, Path], tmp_path: Path, storage: str) -> None:
+    run = calibrate(storage_file(small_bags[storage]), '-o', tmp_path / 'c.yaml')
+    assert run.code == 0 and run.err == '', run.err
+    Calibration.load(tmp_path / 'c.yaml', ArrayShape(*SMALL))
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_a_bare_storage_file_without_metadata_is_read_whole(
+        small_bags: dict[str, Path], tmp_path: Path, storage: str) -> None:
+    bare = tmp_path / f'copied{storage_file(small_bags[storage]).suffix}'
+    shutil.copyfile(storage_file(small_bags[storage]), bare)
+    run = calibrate(bare, '-o', tmp_path / 'c.yaml')
+    assert run.code == 0, run.err
+    assert 'a bare storage file (no metadata.yaml)' in run.err
+    assert 'recovered 13300 messages' in run.err and 'truncated' not in run.err
+
+
+@pytest.fixture(scope='module')
+def old_store() -> Typestore:
+    """A typestore with BoardReadings as it was before the peltier_w field."""
+    from ament_index_python.packages import get_package_share_directory
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    share = Path(get_package_share_directory('ted_array_msgs')) / 'msg'
+    for name, msgtype in (('BoardReadings', READINGS), ('SegmentTemperatures', TEMPERATURES)):
+        text = (share / f'{name}.msg').read_text()
+        text = '\n'.join(line for line in text.splitlines() if 'peltier_w' not in line)
+        store.register(get_types_from_msg(text, msgtype))
+    assert 'peltier_w' not in dict(store.fielddefs[READINGS][1])
+    return store
+
+
+def test_a_bag_recorded_before_peltier_w_existed_calibrates_with_its_own_definitions(
+        old_store: Typestore, small: Synthetic, tmp_path: Path) -> None:
+    bag = write_bag(tmp_path / 'bag', 'mcap', old_store, messages(old_store, small))
+    run = calibrate(bag, '-o', tmp_path / 'a.yaml')
+    assert run.code == 0, run.err
+    # Read past rosbags, the bag's schemas decode it, not the installed (newer) type.
+    bare = tmp_path / 'bare.mcap'
+    shutil.copyfile(storage_file(bag), bare)
+    run = calibrate(bare, '-o', tmp_path / 'b.yaml')
+    assert run.code == 0, run.err
+    a = Calibration.load(tmp_path / 'a.yaml', ArrayShape(*SMALL))
+    b = Calibration.load(tmp_path / 'b.yaml', ArrayShape(*SMALL))
+    assert_array_equal(a.params.e_ss_c_per_w, b.params.e_ss_c_per_w)
+    assert_allclose(a.params.e_ss_c_per_w, small.e_ss, rtol=0.05)
+
+
+def test_an_existing_calibration_file_is_replaced_whole(
+        small_bags: dict[str, Path], tmp_path: Path) -> None:
+    output = tmp_path / 'c.yaml'
+    output.write_text('old calibration\n')
+    assert calibrate(small_bags['mcap'], '-o', output).code == 0
+    Calibration.load(output, ArrayShape(*SMALL))
+    assert [p.name for p in tmp_path.iterdir()] == ['c.yaml']   # no temporary file left
+
+
+def test_the_progress_bar_is_drawn_on_stderr_only_when_asked(
+        small_bags: dict[str, Path], tmp_path: Path) -> None:
+    shown = calibrate(small_bags['mcap'], '-o', tmp_path / 'a.yaml', '--progress')
+    assert shown.code == 0
+    assert '\rreading bag' in shown.err and '100.0%' in shown.err and '13300/13300' in shown.err
+    assert 'calibrate: identifying 16 segments over 6650 samples' in shown.err
+    assert calibrate(small_bags['mcap'], '-o', tmp_path / 'b.yaml').err == ''
+
+
+# --- bad input ---------------------------------------------------------------------------------
+
+
+def test_a_missing_path_is_refused(tmp_path: Path) -> None:
+    run = calibrate(tmp_path / 'nowhere', '-o', tmp_path / 'c.yaml')
+    assert_refused(run, tmp_path / 'c.yaml', f'no bag at {tmp_path / "nowhere"}')
+
+
+def test_a_plain_file_is_not_a_bag(tmp_path: Path) -> None:
+    (tmp_path / 'data.csv').write_text('1,2,3\n')
+    run = calibrate(tmp_path / 'data.csv', '-o', tmp_path / 'c.yaml')
+    assert_refused(run, tmp_path / 'c.yaml', 'is not a rosbag2 bag')
+
+
+def test_a_directory_without_metadata_or_storage_is_not_a_bag(tmp_path: Path) -> None:
+    (tmp_path / 'bag').mkdir()
+    (tmp_path / 'bag' / 'notes.txt').write_text('hello')
+    run = calibrate(tmp_path / 'bag', '-o', tmp_path / 'c.yaml')
+    assert_refused(run, tmp_path / 'c.yaml', 'is not a rosbag2 bag: it has no metadata.yaml')
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_a_storage_file_overwritten_with_garbage_is_corrupt(
+        small_bags: dict[str, Path], tmp_path: Path, storage: str) -> None:
+    bag = shutil.copytree(small_bags[storage], tmp_path / 'bag')
+    storage_file(bag).write_bytes(b'this is not a bag at all' * 1000)
+    run = calibrate(bag, '-o', tmp_path / 'c.yaml')
+    assert_refused(run, tmp_path / 'c.yaml', 'is truncated or corrupt')
+
+
+def test_a_missing_topic_is_named_with_the_topics_the_bag_has(
+        store: Typestore, small: Synthetic, tmp_path: Path) -> None:
+    items = [m for m in messages(store, small) if m[0] == '/readings']
+    bag = write_bag(tmp_path / 'bag', 'mcap', store, items)
+    run = calibrate(bag, '-o', tmp_path / 'c.yaml')
+    assert_refused(run, tmp_path / 'c.yaml', 'has no topic /reference_temperature',
+                   '(its topics: /readings)')
+
+
+def test_renamed_topics_in_a_namespace_are_found_with_the_options(
+        store: Typestore, small: Synthetic, tmp_path: Path) -> None:
+    items = messages(store, small, readings_topic='/hand/readings',
+                     reference_topic='/hand/thermocouples')
+    bag = write_bag(tmp_path / 'bag', 'sqlite3', store, items)
+    output = tmp_path / 'c.yaml'
+    assert_refused(calibrate(bag, '-o', output), output, 'has no topic /readings, '
+                   '/reference_temperature (its topics: /hand/readings, /hand/thermocouples)')
+    run = calibrate(bag, '-o', output, '--namespace', 'hand', '--reference-topic', 'thermocouples')
+    assert run.code == 0, run.err
+    assert 'topics: /hand/readings (6650 readings), /hand/thermocouples' in run.out
+
+
+def test_a_topic_of_the_wrong_type_is_refused(
+        store: Typestore, small: Synthetic, tmp_path: Path) -> None:
+    items = messages(store, small, readings_topic='/unused')
+    items = [m for m in items if m[0] != '/unused']
+    items += [('/readings', *m[1:]) for m in items]
+    bag = write_bag(tmp_path / 'bag', 'mcap', store, sorted(items, key=lambda m: m[2]))
+    run = calibrate(bag, '-o', tmp_path / 'c.yaml')
+    assert_refused(run, tmp_path / 'c.yaml', f'topic /readings has type {TEMPERATURES}, '
+                   f'expected {READINGS}')
+
+
+@pytest.mark.parametrize(('changes', 'named'), [
+    (lambda t: {'shape': (4, 4)} if t % 500 == 7 else {},
+     '/readings mixes 2 x 8 segments (6636 messages), 4 x 4 segments (14 messages)'),
+    (lambda t: {'rate_hz': 100.0} if t > 6000 else {},
+     '/readings mixes rate_hz 50 (6001 messages), rate_hz 100 (649 messages)'),
+], ids=['shapes', 'rates'])
+def test_mixed_shapes_or_rates_in_one_bag_are_refused(
+        store: Typestore, small: Synthetic, tmp_path: Path, changes, named: str) -> None:
+    bag = write_bag(tmp_path / 'bag', 'mcap', store,
+                    messages(store, small, reading_changes=changes))
+    assert_refused(calibrate(bag, '-o', tmp_path / 'c.yaml'), tmp_path / 'c.yaml', named)
+
+
+def test_readings_and_reference_that_do_not_overlap_are_refused(
+        store: Typestore, small: Synthetic, tmp_path: Path) -> None:
+    items = messages(store, small, reference_offset_ns=3600 * 10**9)
+    bag = write_bag(tmp_path / 'bag', 'mcap', store, items)
+    run = calibrate(bag, '-o', tmp_path / 'c.yaml')
+    assert_refused(run, tmp_path / 'c.yaml', 'the readings (2026-12-14T10:00:00.000+00:00 to',
+                   'do not overlap in time')
+
+
+def test_a_reference_offset_beyond_the_tolerance_drops_every_reading(
+        store: Typestore, small: Synthetic, tmp_path: Path) -> None:
+    # Half a period off: the topics overlap in time, but no reference is within 5 ms.
+    bag = write_bag(tmp_path / 'bag', 'mcap', store,
+                    messages(store, small, reference_offset_ns=10_000_000))
+    run = calibrate(bag, '-o', tmp_path / 'c.yaml', '--tolerance-ms', '5')
+    assert_refused(run, tmp_path / 'c.yaml', 'no reading has a reference within 5 ms',
+                   'median distance 0.01 s')
+
+
+def test_segments_without_steady_states_are_named_and_fail_the_calibration(
+        store: Typestore, tmp_path: Path) -> None:
+    data = synthesise(SMALL, seed=2, restless=RESTLESS)
+    bag = write_bag(tmp_path / 'bag', 'mcap', store, messages(store, data))
+    report = tmp_path / 'report'
+    run = calibrate(bag, '-o', tmp_path / 'c.yaml', '--report', report)
+    assert_refused(run, tmp_path / 'c.yaml', '2 of 16 segments could not be fitted',
+                   'axis 0 segment 5: no steady-state windows',
+                   'axis 1 segment 2: no steady-state windows', '--allow-partial')
+    assert not report.exists()
+
+
+def test_allow_partial_keeps_the_seed_values_and_says_so(
+        store: Typestore, tmp_path: Path) -> None:
+    data = synthesise(SMALL, seed=2, restless=RESTLESS)
+    bag = write_bag(tmp_path / 'bag', 'mcap', store, messages(store, data))
+    run = calibrate(bag, '-o', tmp_path / 'c.yaml', '--allow-partial', '--report',
+                    tmp_path / 'report')
+    assert run.code == 0, run.err
+    loaded = Calibration.load(tmp_path / 'c.yaml', ArrayShape(*SMALL))
+    assert loaded.quality is not None
+    fallback = np.zeros(SMALL, dtype=bool)
+    fallback[tuple(np.array(RESTLESS).T)] = True
+    assert_array_equal(loaded.quality.method == FitMethod.FALLBACK, fallback)
+    assert np.all(np.isnan(loaded.quality.static_r2[fallback]))
+    seed = seed_params(ArrayShape(*SMALL), RATE_HZ)
+    for name in ('b_ss_c_per_v', 'd_ss_c_per_a2', 'e_ss_c_per_w', 'b0_c_per_v', 'b1_c_per_v'):
+        assert_allclose(getattr(loaded.params, name)[fallback], getattr(seed, name)[fallback])
+    assert_allclose(loaded.params.b_ss_c_per_v[~fallback], data.b_ss[~fallback], rtol=0.005)
+    assert ('seed values kept (--allow-partial) for 2 segments: axis 0 segment 5: no '
+            'steady-state windows; axis 1 segment 2: no steady-state windows') in run.out
+    assert 'note: 2 segments kept the seed values' in run.out
+    assert (tmp_path / 'report' / 'parameters.png').read_bytes().startswith(PNG)
+
+
+def test_a_bag_too_short_to_identify_is_refused(
+        store: Typestore, small: Synthetic, tmp_path: Path) -> None:
+    items = messages(store, small)[:200]   # 2 s
+    bag = write_bag(tmp_path / 'bag', 'sqlite3', store, items)
+    assert_refused(calibrate(bag, '-o', tmp_path / 'c.yaml'), tmp_path / 'c.yaml',
+                   'too little data')
+
+
+def test_an_output_directory_that_does_not_exist_is_refused_before_reading(
+        tmp_path: Path) -> None:
+    run = calibrate(tmp_path / 'nowhere', '-o', tmp_path / 'no' / 'c.yaml')
+    assert_refused(run, tmp_path / 'no' / 'c.yaml', f'output directory {tmp_path / "no"} '
+                   'does not exist')
+
+
+def test_a_failed_run_leaves_an_existing_calibration_untouched(tmp_path: Path) -> None:
+    output = tmp_path / 'c.yaml'
+    output.write_text('the calibration in use\n')
+    run = calibrate(tmp_path / 'nowhere', '-o', output)
+    assert run.code == 2 and output.read_text() == 'the calibration in use\n'
+
+
+@pytest.mark.parametrize(('args', 'named'), [
+    (['-o', 'c.yaml', '--tolerance-ms', '-1'], '--tolerance-ms must be > 0, got -1'),
+    (['-o', 'c.yaml', '--tolerance-ms', 'nan'], '--tolerance-ms must be > 0, got nan'),
+    ([], 'the following arguments are required: -o/--output'),
+    (['-o', 'c.yaml', '--no-such-option'], 'unrecognized arguments: --no-such-option'),
+], ids=['negative', 'nan', 'no-output', 'unknown'])
+def test_bad_options_are_one_line_and_exit_2(tmp_path: Path, args: list[str],
+                                             named: str) -> None:
+    args = [str(tmp_path / a) if a == 'c.yaml' else a for a in args]
+    assert_refused(calibrate(tmp_path, *args), tmp_path / 'c.yaml', named)
+
+
+def test_the_module_runs_as_a_program_and_refuses_without_a_traceback(tmp_path: Path) -> None:
+    done = subprocess.run([sys.executable, '-m', 'ted_array_driver.calibrate',
+                           str(tmp_path / 'nowhere'), '-o', str(tmp_path / 'c.yaml')],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2
+    assert done.stderr == f'calibrate: error: no bag at {tmp_path / "nowhere"}: no such file ' \
+                          'or directory\n'
+    assert done.stdout == ''
+
+
+# --- alignment ---------------------------------------------------------------------------------
+
+
+def linear_series(count: int, offset_ns: int = 0, drop: tuple[int, ...] = (),
+                  shape: tuple[int, int] = (1, 2)) -> tuple[ReadingsSeries, ReferenceSeries]:
+    """Readings every 20 ms from cycle 0; a reference T = 20 + slope * t at +offset_ns."""
+    period = 20_000_000
+    stamp = START_NS + np.arange(count, dtype=np.int64) * period
+    slope = np.arange(1, shape[0] * shape[1] + 1, dtype=np.float64).reshape(shape)
+    ones = np.ones((count, *shape))
+    readings = ReadingsSeries(
+        stamp_ns=stamp, cycle=np.arange(count, dtype=np.int64), rate_hz=50.0,
+        shape=ArrayShape(*shape), heat_exchanger_c=np.full(count, 22.0), seebeck_v=0.1 * ones,
+        current_a=2.0 * ones, duty=0.5 * ones, joule_a2=2.0 * ones,
+        valid=np.ones((count, *shape), dtype=bool))
+    keep = np.setdiff1d(np.arange(count), drop)
+    ref_stamp = stamp[keep] + offset_ns
+    seconds = (ref_stamp - START_NS) * 1e-9
+    reference = ReferenceSeries(ref_stamp, 20.0 + slope * seconds[:, None, None])
+    return readings, reference
+
+
+def test_the_reference_is_interpolated_linearly_between_its_two_neighbours() -> None:
+    readings, reference = linear_series(50, offset_ns=7_000_000)
+    values, kept, distance_s = interpolate_reference(readings.stamp_ns, reference, 15_000_000)
+    assert kept.all()
+    seconds = (readings.stamp_ns - START_NS) * 1e-9
+    expected = 20.0 + np.array([[1.0, 2.0]]) * seconds[:, None, None]
+    # The first reading comes 7 ms before the first reference: that value is held.
+    assert_allclose(values[1:], expected[1:], rtol=1e-12)
+    assert_allclose(values[0], 20.0 + np.array([[1.0, 2.0]]) * 0.007)
+    assert_allclose(distance_s[1:], 0.007, rtol=1e-9)   # nearest: 7 ms after (13 ms before)
+
+
+def test_a_constant_stamp_offset_within_the_tolerance_keeps_every_reading() -> None:
+    readings, reference = linear_series(500, offset_ns=12_000_000)
+    recording, stats = align(readings, reference, 0.015)
+    assert (stats.aligned, stats.no_reference, stats.missing_cycles) == (500, 0, 0)
+    assert stats.median_offset_s == pytest.approx(0.008)
+    expected = 20.0 + np.array([[1.0, 2.0]]) * recording.time_s[:, None, None]
+    assert_allclose(recording.reference_c[1:], expected[1:], rtol=1e-12)
+    assert_allclose(recording.peltier_w, 2.0 * 0.5 * 0.1)   # Q = current_a * duty * seebeck_v
+
+
+def test_lost_references_are_bridged_and_readings_too_far_from_one_are_dropped() -> None:
+    readings, reference = linear_series(100, offset_ns=5_000_000, drop=(40, 41, 42))
+    values, kept, _ = interpolate_reference(readings.stamp_ns, reference, 15_000_000)
+    # References at +5 ms of cycles 39 and 43 remain: cycles 40 (15 ms) and 43 (5 ms before)
+    # are within the tolerance and interpolated across the 80 ms gap; 41 and 42 are not.
+    assert_array_equal(np.flatnonzero(~kept), [41, 42])
+    seconds = (readings.stamp_ns - START_NS) * 1e-9
+    expected = 20.0 + np.array([[1.0, 2.0]]) * seconds[:, None, None]
+    assert_allclose(values[kept][1:], expected[kept][1:], rtol=1e-12)
+    recording, stats = align(readings, reference, 0.015)
+    assert (stats.aligned, stats.no_reference) == (98, 2)
+    assert not recording.usable[41:43].any() and recording.usable[43:].all()
+
+
+def test_lost_readings_are_invalid_samples_on_a_uniform_cycle_grid() -> None:
+    readings, reference = linear_series(100)
+    keep = np.setdiff1d(np.arange(100), [10, 11, 50])
+    lossy = ReadingsSeries(*(getattr(readings, f)[keep] if np.ndim(getattr(readings, f)) else
+                             getattr(readings, f) for f in (
+        'stamp_ns', 'cycle', 'rate_hz', 'shape', 'heat_exchanger_c', 'seebeck_v', 'current_a',
+        'duty', 'joule_a2', 'valid')))
+    recording, stats = align(lossy, reference)
+    assert recording.n_samples == 100 and recording.rate_hz == 50.0
+    assert_allclose(np.diff(recording.time_s), 0.02)
+    assert_array_equal(np.flatnonzero(~recording.usable[:, 0, 0]), [10, 11, 50])
+    assert (stats.readings, stats.aligned, stats.missing_cycles) == (97, 97, 3)
+
+
+def test_a_nan_thermocouple_spoils_only_its_own_segment() -> None:
+    readings, reference = linear_series(100, offset_ns=5_000_000)
+    reference.temperature_c[30, 0, 1] = np.nan
+    recording, _ = align(readings, reference)
+    # Reading 30 is 5 ms from the NaN reference and 15 ms from the next: interpolation gives
+    # NaN, the nearest is NaN: that sample of that segment only is unusable.
+    assert_array_equal(np.argwhere(~recording.usable), [[30, 0, 1]])
+
+
+def test_a_cycle_counter_that_goes_back_is_a_restart_and_refused() -> None:
+    readings, reference = linear_series(100)
+    cycle = readings.cycle.copy()
+    cycle[60:] -= 60
+    order = np.argsort(cycle, kind='stable')
+    restarted = ReadingsSeries(
+        readings.stamp_ns[order], cycle[order], 50.0, readings.shape,
+        readings.heat_exchanger_c[order], readings.seebeck_v[order], readings.current_a[order],
+        readings.duty[order], readings.joule_a2[order], readings.valid[order])
+    with pytest.raises(CalibrationError, match='cycle counter goes back .* the driver '
+                                               'restarted during the recording'):
+        align(restarted, reference)
+
+
+def test_a_bag_with_a_stamp_offset_and_lost_messages_still_calibrates(
+        store: Typestore, small: Synthetic, tmp_path: Path) -> None:
+    rng = np.random.default_rng(5)
+    n = small.time_s.shape[0]
+    # 1 % of the readings: scattered losses cost steady-state windows (the identification
+    # needs 2 s without a gap), 3 % would fail segments; references are interpolated across.
+    lost_readings, lost_reference = rng.random(n) < 0.01, rng.random(n) < 0.03
+    items = messages(store, small, reference_offset_ns=6_000_000, drop_readings=lost_readings,
+                     drop_reference=lost_reference)
+    bag = write_bag(tmp_path / 'bag', 'mcap', store, items)
+    run = calibrate(bag, '-o', tmp_path / 'c.yaml')
+    assert run.code == 0, run.err
+    interior = lost_readings[np.flatnonzero(~lost_readings)[0]:np.flatnonzero(~lost_readings)[-1]]
+    assert f'{int(interior.sum())} cycles missing' in run.out
+    loaded = Calibration.load(tmp_path / 'c.yaml', ArrayShape(*SMALL))
+    assert_allclose(loaded.params.b_ss_c_per_v, small.b_ss, rtol=0.005)
+    assert_allclose(loaded.params.d_ss_c_per_a2, small.d_ss, rtol=0.02)
+    assert_allclose(loaded.params.e_ss_c_per_w, small.e_ss, rtol=0.1)
+    assert_allclose(loaded.params.time_constant_s, small.tau_s, rtol=0.03)
+
+
+# --- truncated bags ----------------------------------------------------------------------------
+
+
+def test_a_cut_mcap_file_is_salvaged_up_to_the_cut(
+        full_bags: dict[str, Path], full: Synthetic, tmp_path: Path) -> None:
+    bag = shutil.copytree(full_bags['mcap'], tmp_path / 'bag')
+    cut(storage_file(bag), 0.97)
+    run = calibrate(bag, '-o', tmp_path / 'c.yaml')
+    assert run.code == 0, run.err
+    # The cut may part the last reading from its reference: a note may follow.
+    warning = run.err.splitlines()[0]
+    assert warning.startswith('calibrate: warning: bag truncated: ')
+    assert 'rosbags cannot read it' in warning and 'the file ends before its footer' in warning
+    assert 'Traceback' not in run.err
+    recovered = int(re.search(r'recovered (\d+) messages', warning)[1])
+    assert 0.9 * 2 * full.time_s.size < recovered < 2 * full.time_s.size
+    loaded = Calibration.load(tmp_path / 'c.yaml')
+    assert_allclose(loaded.params.b_ss_c_per_v, full.b_ss, rtol=0.005)
+
+
+def test_a_killed_recording_without_metadata_is_salvaged(
+        full_bags: dict[str, Path], tmp_path: Path) -> None:
+    bag = shutil.copytree(full_bags['mcap'], tmp_path / 'bag')
+    (bag / 'metadata.yaml').unlink()
+    cut(storage_file(bag), 0.97)
+    run = calibrate(bag, '-o', tmp_path / 'c.yaml')
+    assert run.code == 0, run.err
+    assert 'it has no metadata.yaml, so its recording was cut off' in run.err
+    assert 'salvaged' in run.out
+
+
+def test_a_split_recording_without_metadata_is_read_from_all_its_files(
+        store: Typestore, small: Synthetic, tmp_path: Path) -> None:
+    # rosbag2 splits long recordings into bag_0.mcap, bag_1.mcap, ...; here each file holds
+    # one topic, so neither alone has both.
+    items = messages(store, small)
+    split = tmp_path / 'split'
+    split.mkdir()
+    for index, topic in enumerate(('/readings', '/reference_temperature')):
+        part = write_bag(tmp_path / f'part{index}', 'mcap', store,
+                         [m for m in items if m[0] == topic])
+        shutil.copyfile(storage_file(part), split / f'split_{index}.mcap')
+    run = calibrate(split, '-o', tmp_path / 'c.yaml')
+    assert run.code == 0, run.err
+    assert 'split_0.mcap, ' in run.err and 'recovered 13300 messages' in run.err
+
+
+def test_a_killed_recording_without_a_topic_names_the_topics_it_has(
+        store: Typestore, small: Synthetic, tmp_path: Path) -> None:
+    items = [m for m in messages(store, small) if m[0] == '/readings']
+    bag = write_bag(tmp_path / 'bag', 'sqlite3', store, items)
+    (bag / 'metadata.yaml').unlink()
+    assert_refused(calibrate(bag, '-o', tmp_path / 'c.yaml'), tmp_path / 'c.yaml',
+                   'has no topic /reference_temperature (its topics: /readings)')
+
+
+def test_a_bag_cut_inside_its_first_chunk_is_refused_clearly(
+        full_bags: dict[str, Path], tmp_path: Path) -> None:
+    bag = shutil.copytree(full_bags['mcap'], tmp_path / 'bag')
+    cut(storage_file(bag), 0.02)
+    assert_refused(calibrate(bag, '-o', tmp_path / 'c.yaml'), tmp_path / 'c.yaml',
+                   'is truncated or corrupt: no complete message in it')
+
+
+def test_a_bag_cut_too_early_to_calibrate_says_so(
+        full_bags: dict[str, Path], tmp_path: Path) -> None:
+    bag = shutil.copytree(full_bags['mcap'], tmp_path / 'bag')
+    cut(storage_file(bag), 0.3)
+    error = assert_refused(calibrate(bag, '-o', tmp_path / 'c.yaml'), tmp_path / 'c.yaml',
+                           'could not be fitted', 'the bag was cut off: only', notes=True)
+    assert 'no steady-state windows' in error or 'no excitation' in error
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_a_sigkilled_recording_is_salvaged(tmp_path: Path, storage: str) -> None:
+    bag = tmp_path / 'bag'
+    writer = subprocess.Popen([sys.executable, str(HELPER), str(bag), storage, '2x8', '1'],
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        line = writer.stdout.readline() if writer.stdout else ''
+        assert line.startswith('written '), line
+        writer.send_signal(signal.SIGKILL)
+        writer.wait(timeout=30)
+    finally:
+        if writer.poll() is None:
+            writer.kill()
+            writer.wait()
+    assert not (bag / 'metadata.yaml').exists()
+    run = calibrate(bag, '-o', tmp_path / 'c.yaml')
+    assert run.code == 0, run.err
+    assert 'its recording was cut off' in run.err
+    assert 'recovered 13300 messages' in run.err   # every flushed message
+    assert ('the file ends before its footer' in run.err) == (storage == 'mcap')
+    Calibration.load(tmp_path / 'c.yaml', ArrayShape(*SMALL))
+
+
+HOT_JOURNAL_WRITER = """
+import pathlib, sqlite3, sys, time
+connection = sqlite3.connect(sys.argv[1], isolation_level=None)
+connection.execute('PRAGMA cache_size=1')   # spill pages to the file: a hot journal
+connection.execute('BEGIN')
+for i in range(2000):
+    connection.execute('INSERT INTO messages (topic_id, timestamp, data) VALUES (1, ?, ?)',
+                       (i, b'x' * 2000))
+print('inside the transaction', flush=True)
+time.sleep(600)
+"""
+
+
+def test_a_sqlite3_bag_killed_inside_a_transaction_is_read_without_changing_it(
+        small_bags: dict[str, Path], tmp_path: Path) -> None:
+    bag = shutil.copytree(small_bags['sqlite3'], tmp_path / 'bag')
+    (bag / 'metadata.yaml').unlink()
+    database = storage_file(bag)
+    writer = subprocess.Popen([sys.executable, '-c', HOT_JOURNAL_WRITER, str(database)],
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        assert writer.stdout is not None and writer.stdout.readline().startswith('inside')
+        writer.send_signal(signal.SIGKILL)
+        writer.wait(timeout=30)
+    finally:
+        if writer.poll() is None:
+            writer.kill()
+            writer.wait()
+    journal = database.with_name(database.name + '-journal')
+    before = (database.read_bytes(), journal.read_bytes())
+    run = calibrate(bag, '-o', tmp_path / 'c.yaml')
+    assert run.code == 0, run.err
+    assert 'after rolling back a cut off transaction on a copy' in run.err
+    assert 'recovered 13300 messages' in run.err   # the committed ones, not the cut off 2000
+    assert (database.read_bytes(), journal.read_bytes()) == before   # the bag is untouched
