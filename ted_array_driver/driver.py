@@ -508,7 +508,9 @@ class ArrayDriver:
         static_c[~valid | stuck] = math.nan
 
         fault = self._channel_fault.copy()
-        fault[~valid & (fault == 0)] |= np.uint8(SegmentFault.INVALID_SAMPLE)
+        # A missing reading is not a fault while the estimator bridges it (HELD, at most
+        # max_hold_s): dropping the segment from control and its tendon's hot set for one
+        # lost frame would make the planner switch segments back and forth.
         fault[estimate.status == SegmentStatus.INVALID] |= np.uint8(SegmentFault.INVALID_SAMPLE)
         fault[stuck] |= np.uint8(SegmentFault.STUCK)
         fault[implausible(dynamic_c) | implausible(static_c)] |= np.uint8(SegmentFault.IMPLAUSIBLE)
@@ -539,8 +541,11 @@ class ArrayDriver:
             self._excitation_step += 1
             if self._excitation_step >= program.steps:
                 self._excitation = None
-        temps = (dynamic_c, static_c) if cfg.feedback != 'reference' else (
-            dynamic_c, static_c, feedback_c)
+        # The hottest estimate decides about heating. The static one needs this cycle's
+        # reading; while the dynamic one bridges a missing reading, it stands alone.
+        static_or_held = np.where(np.isfinite(static_c), static_c, dynamic_c)
+        temps = (dynamic_c, static_or_held) if cfg.feedback != 'reference' else (
+            dynamic_c, static_or_held, feedback_c)
         duty, refused = limit_duty(duty, temps, active, axis_ok, self.enabled, cfg.safety)
         fault[refused] |= np.uint8(SegmentFault.OVER_TEMPERATURE)
         commands = self.codec.encode_duty_commands(duty)

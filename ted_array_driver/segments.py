@@ -52,6 +52,11 @@ class Strategy(str, Enum):
 # Physical state tracked with hysteresis (not reported directly).
 _UNKNOWN, _COLD, _HOT = 0, 1, 2
 
+#: A segment assigned hot keeps its assignment through a fault this short, s: a stale board
+#: or a bridged gap must not make the planner hand the segment's work to another one and
+#: back (each switch is a flip). A fault that lasts longer releases it.
+RELEASE_AFTER_S = 0.5
+
 
 @dataclass(frozen=True)
 class SegmentParams:
@@ -150,6 +155,7 @@ class SegmentPlanner:
         self.goal = np.zeros(shape[0], dtype=np.int64)
         self._want_hot = np.zeros(shape, dtype=bool)
         self._state = np.full(shape, _UNKNOWN, dtype=np.int8)
+        self._unhealthy_s = np.zeros(shape)  # how long a segment has been faulted
         self._above_s = np.zeros(shape)    # how long the estimate has been beyond a threshold
         self._below_s = np.zeros(shape)
 
@@ -188,7 +194,8 @@ class SegmentPlanner:
         # A segment we could not observe has an unknown physical state until it crosses a
         # threshold again.
         self._state[~known] = _UNKNOWN
-        self._assign(temp_c, healthy)
+        self._unhealthy_s = np.where(healthy, 0.0, self._unhealthy_s + dt_s)
+        self._assign(temp_c, healthy, healthy | (self._unhealthy_s < RELEASE_AFTER_S))
 
         want = self._want_hot
         state = self._state
@@ -214,15 +221,20 @@ class SegmentPlanner:
         return Plan(want_hot=want.copy(), phase=phase, setpoint_c=setpoint,
                     hot_segments=hot_now.astype(np.int64), reachable=reachable, reached=reached)
 
-    def _assign(self, temp_c: FloatArray, healthy: BoolArray) -> None:
-        """Choose, per axis, which segments are wanted hot so that their count meets the goal."""
+    def _assign(self, temp_c: FloatArray, healthy: BoolArray, keep: BoolArray) -> None:
+        """Choose, per axis, which segments are wanted hot so that their count meets the goal.
+
+        healthy: segments that may take a new assignment; keep: segments that keep theirs
+        (healthy, or faulted for less than RELEASE_AFTER_S).
+        """
         want = self._want_hot
-        # A faulted segment cannot be held hot: release it so a healthy one can take over.
-        want &= healthy
+        # A segment faulted for long cannot be held hot: release it so a healthy one can take
+        # over.
+        want &= keep
         if self.params.strategy is Strategy.NAIVE:
-            # Fixed order among the healthy segments: the first k are hot.
-            rank = np.cumsum(healthy, axis=1)
-            want[:] = healthy & (rank <= self.goal[:, None])
+            # Fixed order among the usable segments: the first k are hot.
+            rank = np.cumsum(keep, axis=1)
+            want[:] = keep & (rank <= self.goal[:, None])
             return
         have = np.count_nonzero(want, axis=1)
         need = self.goal - have

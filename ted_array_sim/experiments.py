@@ -156,3 +156,45 @@ def estimate_errors(trace: Trace, range_c: tuple[float, float] = (-math.inf, mat
         static_max_c=float(np.max(np.abs(serr))) if serr.size else math.nan,
         transient_rms_c=rms(err[fast]), static_transient_rms_c=rms(serr[fast]),
         samples=int(err.size))
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m ted_array_sim.experiments``: calibrate a simulated hand, or evaluate one.
+
+    ``calibrate --seed N -o FILE`` plays the excitation program on the simulator with
+    seed N (the sim node's ``seed`` parameter: the same per-segment spread) and writes the
+    fitted calibration; ``evaluate --seed N [--calibration FILE]`` runs goal cycling and
+    prints the estimate errors against the truth.
+    """
+    import argparse
+
+    parser = argparse.ArgumentParser(prog='python -m ted_array_sim.experiments',
+                                     description=main.__doc__)
+    sub = parser.add_subparsers(dest='command', required=True)
+    cal = sub.add_parser('calibrate')
+    cal.add_argument('--seed', type=int, default=1)
+    cal.add_argument('-o', '--output', required=True)
+    ev = sub.add_parser('evaluate')
+    ev.add_argument('--seed', type=int, default=1)
+    ev.add_argument('--calibration', default=None)
+    ev.add_argument('--seconds', type=float, default=120.0)
+    args = parser.parse_args(argv)
+    if args.command == 'calibrate':
+        loop = Loopback(seed=args.seed)
+        loop.keep_states = False
+        calibration = calibrate(excite(loop, seed=args.seed),
+                                source=f'simulator seed {args.seed}, loopback excitation')
+        calibration.save(args.output)
+        print(f'wrote {args.output}')
+        return 0
+    params = Calibration.load(args.calibration).params if args.calibration else None
+    loop = Loopback(params=params, seed=args.seed)
+    loop.keep_states = False
+    print(estimate_errors(cycle_goals(loop, args.seconds, seed=args.seed)))
+    return 0
+
+
+if __name__ == '__main__':
+    import sys
+
+    sys.exit(main())

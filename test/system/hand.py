@@ -24,11 +24,13 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from support import Proc
+from support import REPO, Proc
 from ted_array_msgs.msg import ArrayState, SimTruth, TendonGoals
 from ted_array_msgs.srv import InjectFault
 
 AXES, SEGMENTS = 12, 8
+#: The calibration of the simulator with seed 1 (python -m ted_array_sim.experiments).
+SIM_CALIBRATION = str(REPO / 'config' / 'calibration' / 'sim_seed1.yaml')
 
 
 def ros_args(params: dict[str, Any]) -> list[str]:
@@ -59,8 +61,8 @@ class SystemHand:
         self.channel = f'239.{np.random.randint(80, 250)}.{np.random.randint(1, 250)}.' \
                        f'{np.random.randint(1, 250)}'
         self.can = {'can_interface': 'udp_multicast', 'can_channel': self.channel}
-        self.driver_params = {**self.can, **(driver or {})}
-        self.sim_params = {**self.can, 'truth_rate_hz': 100.0, **(sim or {})}
+        self.driver_params = {**self.can, 'calibration_file': SIM_CALIBRATION, **(driver or {})}
+        self.sim_params = {**self.can, 'truth_rate_hz': 100.0, 'seed': 1, **(sim or {})}
         self.context = Context()
         rclpy.init(context=self.context)
         self.node = Node(f'probe_{uuid.uuid4().hex[:6]}', context=self.context)

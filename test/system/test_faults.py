@@ -123,13 +123,14 @@ def test_a_broken_channel_is_flagged_turned_off_and_its_goal_unreachable(hand, f
 ])
 def test_a_lossy_link_keeps_estimates_within_bounds_and_counts_gaps(sim_params,
                                                                   rms_bound_c) -> None:
-    hand = SystemHand(sim={**sim_params, 'seed': 1})
+    hand = SystemHand(sim=sim_params)
     try:
         hand.start()
         hand.set_goals(list(range(AXES)), [2, 4, 6, 8, 1, 3, 5, 7, 2, 4, 6, 8])
         since = time.time()
         time.sleep(8.0)
-        rms, _ = estimate_error_c(hand, since)
+        rms, worst = estimate_error_c(hand, since)
+        print(f'{sim_params}: estimate RMS {rms:.2f} degC, max {worst:.2f} degC')
         assert rms <= rms_bound_c
         state = hand.last_state()
         assert all(b == ArrayState.BOARD_OK for b in state.board_status)

@@ -8,7 +8,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ted_array_driver.errors import ConfigError
-from ted_array_driver.segments import Phase, SegmentParams, SegmentPlanner, Strategy
+from ted_array_driver.segments import (
+    RELEASE_AFTER_S,
+    Phase,
+    SegmentParams,
+    SegmentPlanner,
+    Strategy,
+)
 
 SHAPE = (2, 8)
 P = SegmentParams()
@@ -118,7 +124,9 @@ def test_a_faulted_segment_is_replaced_and_an_unreachable_goal_is_reported() -> 
     pl.update(temp, ALL)
     healthy = ALL.copy()
     healthy[0, :2] = False
-    plan = pl.update(temp, healthy)
+    brief = pl.update(temp, healthy, 0.1)          # a short fault keeps the assignment
+    assert brief.want_hot[0].sum() == 7
+    plan = pl.update(temp, healthy, RELEASE_AFTER_S)
     assert plan.want_hot[0].sum() == 6 and not plan.want_hot[0, :2].any()
     assert not plan.reachable[0] and plan.reachable[1]
     assert (plan.phase[0, :2] == Phase.FAULT).all() and np.isnan(plan.setpoint_c[0, :2]).all()
@@ -135,7 +143,7 @@ def test_the_assignment_never_exceeds_the_goal_or_uses_a_faulted_segment(
     pl = planner(strategy)
     pl.set_goals([0, 1], goals)
     ok = np.array(healthy).reshape(SHAPE)
-    plan = pl.update(np.array(temps).reshape(SHAPE), ok)
+    plan = pl.update(np.array(temps).reshape(SHAPE), ok, RELEASE_AFTER_S + 0.1)
     count = plan.want_hot.sum(axis=1)
     assert (count == np.minimum(goals, ok.sum(axis=1))).all()
     assert not (plan.want_hot & ~ok).any()
