@@ -562,6 +562,7 @@ class DriverNode(Node):
         with self._lock:
             self.core.start_excitation(program)
         started = time.monotonic()
+        failing_since: float | None = None
         result = RunExcitation.Result()
         self.get_logger().info(f'calibration excitation: {program.duration_s:.0f} s, record '
                                'readings and reference_temperature now')
@@ -584,7 +585,11 @@ class DriverNode(Node):
                 return result
             stale = [a for a in range(self.shape.axes)
                      if state.board_status[a] == BoardState.STALE]
-            if not state.enabled or stale:
+            # As for set_tendons, a fault must persist: a board late by one report leaves a
+            # few invalid samples, which the identification skips.
+            failing_since = (None if state.enabled and not stale
+                             else elapsed if failing_since is None else failing_since)
+            if failing_since is not None and elapsed - failing_since >= ABORT_AFTER_S:
                 with self._lock:
                     self.core.stop_excitation()
                 handle.abort()

@@ -1,0 +1,98 @@
+"""The calibration loop end to end, with the real processes: excite, record, fit, deploy.
+
+sim (per-segment spread) + driver with the seed's default parameters; the driver's
+run_excitation action plays the program while `record` writes readings and the sim's
+reference thermocouples to a bag; `calibrate` fits the bag; the driver restarted with the
+calibration estimates clearly better than with the defaults.
+"""
+
+from __future__ import annotations
+
+import signal
+import time
+
+import numpy as np
+import pytest
+import yaml
+from hand import AXES, SystemHand, estimate_error_c
+from rclpy.action import ActionClient
+from support import Proc, executable_path
+from ted_array_msgs.action import RunExcitation
+from ted_array_msgs.msg import ArrayState
+
+from ted_array_driver.bag import read_messages
+from ted_array_driver.calibration import Calibration
+
+pytestmark = pytest.mark.system
+
+#: The sim runs this much faster than real time; the calibrate tool's time base is the
+#: driver's cycle counter, so the recorded dynamics are those of simulated time.
+RATE_FACTOR = 2.0
+
+
+def cycle_goals_rms(hand: SystemHand, seconds: float, seed: int) -> tuple[float, float]:
+    rng = np.random.default_rng(seed)
+    since = time.time()
+    end = since + seconds
+    while time.time() < end:
+        hand.set_goals(list(range(AXES)), rng.integers(0, 9, AXES).tolist())
+        time.sleep(min(8.0 / RATE_FACTOR, max(0.0, end - time.time())))
+    return estimate_error_c(hand, since + 1.0)
+
+
+def run_excitation(hand: SystemHand, plateau_s: float) -> RunExcitation.Result:
+    client = ActionClient(hand.node, RunExcitation, 'run_excitation')
+    assert client.wait_for_server(timeout_sec=10.0)
+    future = client.send_goal_async(RunExcitation.Goal(plateau_s=plateau_s, levels=0, seed=3))
+    while not future.done():
+        time.sleep(0.05)
+    handle = future.result()
+    assert handle.accepted
+    result = handle.get_result_async()
+    while not result.done():
+        time.sleep(0.2)
+    return result.result().result
+
+
+def test_excite_record_calibrate_deploy_makes_the_estimates_clearly_better(tmp_path) -> None:
+    sim = {'seed': 5, 'rate_factor': RATE_FACTOR, 'truth_rate_hz': 50.0}
+    hand = SystemHand(driver={'calibration_file': "''"}, sim=sim)
+    bag = tmp_path / 'excitation'
+    output = tmp_path / 'hand.yaml'
+    try:
+        hand.start()
+        default_rms, _ = cycle_goals_rms(hand, 12.0, seed=1)
+        hand.set_goals(list(range(AXES)), [0] * AXES)
+        recorder = Proc.executable('record', '-o', str(bag), 'readings', 'reference_temperature')
+        time.sleep(2.0)
+        result = run_excitation(hand, plateau_s=20.0)
+        assert result.success, result.message
+        finished = recorder.stop(signal.SIGINT, timeout_s=30.0)
+        assert finished.returncode == 0, finished.stderr
+
+        calibrate = Proc([executable_path('calibrate'), str(bag), '-o', str(output),
+                          '--report', str(tmp_path / 'report')])
+        done = calibrate.wait(300.0)
+        assert done.returncode == 0, done.stderr
+        calibration = Calibration.load(output)
+        assert calibration.provenance.source.endswith('excitation')
+        assert (tmp_path / 'report' / 'static_fit.png').stat().st_size > 10_000
+        document = yaml.safe_load(output.read_text())
+        assert document['rate_hz'] == 50.0
+
+        hand.kill(hand.driver, signal.SIGINT)
+        restarted = time.time()
+        hand.start_driver(calibration_file=str(output))
+        hand.wait_state(lambda s: s.cycle > 20 and all(
+            b == ArrayState.BOARD_OK for b in s.board_status), 30.0, 'driver back',
+            since=restarted)
+        fitted_rms, _ = cycle_goals_rms(hand, 12.0, seed=1)
+    finally:
+        hand.close()
+    print(f'\nestimate RMS against the sim truth: seed defaults {default_rms:.2f} degC, '
+          f'calibrated {fitted_rms:.2f} degC')
+    assert fitted_rms <= 1.0
+    assert fitted_rms < 0.6 * default_rms
+    # The bag holds what the calibration was made from.
+    topics = {m.topic for m in read_messages(bag, ['readings', 'reference_temperature'])}
+    assert topics == {'/readings', '/reference_temperature'}
