@@ -17,7 +17,8 @@ What it does:
    note on stderr says what was recovered.
 2. Aligns every reading with the reference by header stamp (:func:`align`): the reference
    is interpolated linearly between the two neighbours of the reading's stamp; a reading
-   whose nearest reference is further than the tolerance (15 ms) is dropped, and counted.
+   whose nearest reference is further than the tolerance (15 ms), and which does not lie
+   between two references at most three tolerances apart, is dropped, and counted.
    The samples are put on the driver's cycle grid (``cycle`` / ``rate_hz``), so that a
    missing message is a gap (invalid samples), not a shifted time axis.
 3. Builds the :class:`~ted_array_driver.identification.Recording`, with the Peltier work
@@ -781,7 +782,8 @@ def interpolate_reference(stamp_ns: IntArray, reference: ReferenceSeries,
 
     Linear between the two references around each stamp (at the ends of the reference the
     nearest value is held). A reading is kept when its nearest reference is at most
-    ``tolerance_ns`` away. A NaN neighbour gives NaN (that segment's sample is unusable).
+    ``tolerance_ns`` away, or when it lies between two references at most three tolerances
+    apart. A NaN neighbour gives NaN (that segment's sample is unusable).
 
     Returns:
         (values (k, axes, segments) degC, kept (k,) bool, distance to the nearest reference
@@ -799,8 +801,12 @@ def interpolate_reference(stamp_ns: IntArray, reference: ReferenceSeries,
     d_lo = np.abs(stamp_ns - ref_ns[lo])
     d_hi = np.abs(ref_ns[hi] - stamp_ns)
     nearest_ns = np.minimum(d_lo, d_hi)
-    kept = nearest_ns <= tolerance_ns
     span = (ref_ns[hi] - ref_ns[lo]).astype(np.float64)
+    # Also kept: a reading between two references at most three tolerances apart (a late or
+    # lost thermocouple sample; the interpolation over tens of ms is still good).
+    bracketed = (ref_ns[lo] <= stamp_ns) & (stamp_ns <= ref_ns[hi]) & (
+        span <= 3.0 * tolerance_ns)
+    kept = (nearest_ns <= tolerance_ns) | bracketed
     with np.errstate(invalid='ignore', divide='ignore'):
         weight = np.where(span > 0.0, (stamp_ns - ref_ns[lo]) / np.where(span > 0, span, 1.0),
                           0.0)

@@ -245,8 +245,9 @@ class Recording:
 class SteadyStateCriteria:
     """When a sample counts as steady state, per segment.
 
-    A sample is steady when, over the trailing ``min_duration_s`` (itself included), every
-    sample of the segment is usable and:
+    A sample is steady when it is usable and, over the trailing ``min_duration_s`` (itself
+    included), at most ``max_unusable_fraction`` of the segment's samples are unusable (a
+    lost frame must not cost a whole window) and, over the usable ones:
 
     * the reference temperature, V_S, P and Q each stay within a band (max - min), and
     * the reference temperature, V_S and T_C each change slowly: the difference of the means
@@ -268,6 +269,7 @@ class SteadyStateCriteria:
     max_joule_band_a2: float = 0.1
     max_heat_exchanger_rate_c_per_s: float = 0.05
     max_peltier_band_w: float = 0.1
+    max_unusable_fraction: float = 0.1
 
     def __post_init__(self) -> None:
         for name, value in vars(self).items():
@@ -355,26 +357,34 @@ def _trailing_sums(x: FloatArray, w: int) -> FloatArray:
 def _trailing_span(x: FloatArray, w: int) -> FloatArray:
     """Return max - min over x[t - w + 1 .. t] along axis 0, for t = w - 1 .. n - 1.
 
-    Doubling windows: O(n log w). NaN anywhere in a window gives NaN.
+    Doubling windows: O(n log w). NaNs are ignored; a window of NaNs only gives NaN.
     """
     high, low, k = x, x, 1
-    while 2 * k <= w:
-        high, low = np.maximum(high[:-k], high[k:]), np.minimum(low[:-k], low[k:])
-        k *= 2
-    if k < w:   # two overlapping windows of length k cover w
-        high = np.maximum(high[:-(w - k)], high[w - k:])
-        low = np.minimum(low[:-(w - k)], low[w - k:])
+    with np.errstate(invalid='ignore'):
+        while 2 * k <= w:
+            high, low = np.fmax(high[:-k], high[k:]), np.fmin(low[:-k], low[k:])
+            k *= 2
+        if k < w:   # two overlapping windows of length k cover w
+            high = np.fmax(high[:-(w - k)], high[w - k:])
+            low = np.fmin(low[:-(w - k)], low[w - k:])
     return np.asarray(high - low, dtype=np.float64)
 
 
-def _trailing_rate(x: FloatArray, w: int, period_s: float) -> FloatArray:
-    """Return the half-window-means slope over x[t - w + 1 .. t], per s (x finite)."""
+def _trailing_rate(x: FloatArray, usable: npt.NDArray[np.bool_], w: int,
+                   period_s: float) -> FloatArray:
+    """Return the half-window-means slope over x[t - w + 1 .. t], per s.
+
+    The means are over the usable samples of each half; NaN where a half has none.
+    """
     h = w // 2
-    sums = np.concatenate([np.zeros((1, *x.shape[1:])), np.cumsum(x, axis=0)])
+    zero = np.zeros((1, *x.shape[1:]))
+    sums = np.concatenate([zero, np.cumsum(np.where(usable, x, 0.0), axis=0)])
+    counts = np.concatenate([zero, np.cumsum(usable, axis=0, dtype=np.float64)])
     t1 = np.arange(w - 1, x.shape[0]) + 1   # exclusive end of each window in `sums`
-    first = sums[t1 - w + h] - sums[t1 - w]
-    second = sums[t1] - sums[t1 - h]
-    return np.asarray((second - first) / (h * (w - h) * period_s), dtype=np.float64)
+    with np.errstate(invalid='ignore', divide='ignore'):
+        first = (sums[t1 - w + h] - sums[t1 - w]) / (counts[t1 - w + h] - counts[t1 - w])
+        second = (sums[t1] - sums[t1 - h]) / (counts[t1] - counts[t1 - h])
+    return np.asarray((second - first) / (0.5 * w * period_s), dtype=np.float64)
 
 
 def detect_steady_state(recording: Recording,
@@ -386,7 +396,7 @@ def detect_steady_state(recording: Recording,
     if n >= w:
         usable = recording.usable
         unusable_count = _trailing_sums((~usable).astype(np.float64), w)
-        steady = unusable_count < 0.5
+        steady = (unusable_count <= criteria.max_unusable_fraction * w) & usable[w - 1:]
         dt = recording.period_s
         for values, band, rate in (
                 (recording.reference_c, criteria.max_band_c, criteria.max_rate_c_per_s),
@@ -397,10 +407,9 @@ def detect_steady_state(recording: Recording,
             masked = np.where(usable, values, np.nan)
             steady &= _trailing_span(masked, w) <= band
             if rate is not None:
-                finite = np.where(usable, values, 0.0)
-                steady &= np.abs(_trailing_rate(finite, w, dt)) <= rate
-        hx = np.where(np.isfinite(recording.heat_exchanger_c), recording.heat_exchanger_c, 0.0)
-        hx_rate = np.abs(_trailing_rate(hx, w, dt))
+                steady &= np.abs(_trailing_rate(values, usable, w, dt)) <= rate
+        hx = recording.heat_exchanger_c
+        hx_rate = np.abs(_trailing_rate(hx, np.isfinite(hx), w, dt))
         steady &= (hx_rate <= criteria.max_heat_exchanger_rate_c_per_s)[:, None, None]
         mask[w - 1:] = steady
     # A window starts at a steady sample with none in the window before it: noise making
