@@ -74,13 +74,19 @@ class HandController(Node):
         self.rec = Recording()
         self.latest: ArrayState | None = None
         self.t0 = time.monotonic()
+        self.wall0 = time.time()
         self.create_subscription(ArrayState, 'state', self._on_state, 50)
         self.create_subscription(SimTruth, 'truth', self._on_truth, 50)
         self.action = ActionClient(self, SetTendons, 'set_tendons')
 
+    def _stamp(self, msg: ArrayState | SimTruth) -> float:
+        # Header stamps: a state's is when its readings were in, the truth's when the sim
+        # published it; both on the wall clock, so they line up across processes.
+        return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec - self.wall0
+
     def _on_state(self, msg: ArrayState) -> None:
         r = self.rec
-        r.state_t.append(time.monotonic() - self.t0)
+        r.state_t.append(self._stamp(msg))
         r.temperature.append(np.asarray(msg.temperature_c, np.float32).reshape(AXES, SEGMENTS))
         r.setpoint.append(np.asarray(msg.setpoint_c, np.float32).reshape(AXES, SEGMENTS))
         r.phase.append(np.frombuffer(bytes(msg.phase), np.uint8).reshape(AXES, SEGMENTS))
@@ -90,7 +96,7 @@ class HandController(Node):
 
     def _on_truth(self, msg: SimTruth) -> None:
         r = self.rec
-        r.truth_t.append(time.monotonic() - self.t0)
+        r.truth_t.append(self._stamp(msg))
         r.truth.append(np.asarray(msg.sma_temperature_c, np.float32).reshape(AXES, SEGMENTS))
         r.austenite.append(
             np.asarray(msg.austenite_fraction, np.float32).reshape(AXES, SEGMENTS))
@@ -168,10 +174,16 @@ def run_script(node: HandController, view: LiveView, step_timeout_s: float,
 
 
 def flip_times(rec: Recording) -> list[float]:
-    """Seconds from a segment's goal change until its phase (estimated) reached it."""
-    phase = np.stack(rec.phase)
+    """Seconds from a segment's goal change until its phase (estimated) reached it.
+
+    A segment wanted hot is HEATING or HOT, wanted cold COOLING or COLD; a FAULT sample
+    (phase unknown) carries the previous one forward.
+    """
+    phase = np.stack(rec.phase).astype(np.int64)
     t = np.asarray(rec.state_t)
-    target_hot = np.isin(phase, (1, 2))        # heating or hot: wanted hot
+    for k in range(1, phase.shape[0]):
+        phase[k] = np.where(phase[k] == 4, phase[k - 1], phase[k])
+    target_hot = np.isin(phase, (1, 2))
     out = []
     for a in range(AXES):
         for s in range(SEGMENTS):
@@ -185,20 +197,28 @@ def flip_times(rec: Recording) -> list[float]:
     return out
 
 
+def truth_at(rec: Recording, times: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """Return the sim's truth interpolated at ``times`` (s since the demo started)."""
+    tt = np.asarray(rec.truth_t)
+    truth = np.stack(rec.truth).astype(np.float64)
+    t = np.clip(np.asarray(times, dtype=np.float64), tt[0], tt[-1])
+    k = np.clip(np.searchsorted(tt, t), 1, len(tt) - 1)
+    w = ((t - tt[k - 1]) / np.maximum(tt[k] - tt[k - 1], 1e-9))[:, None, None]
+    return np.asarray((1.0 - w) * truth[k - 1] + w * truth[k], dtype=np.float64)
+
+
 def errors(rec: Recording) -> tuple[float, float, float]:
     """Estimate RMS and max error against the truth, and the mean tracking error, degC."""
-    if not rec.truth_t or not rec.state_t:
+    if len(rec.truth_t) < 2 or not rec.state_t:
         return math.nan, math.nan, math.nan
-    t_truth = np.asarray(rec.truth_t)
-    truth = np.stack(rec.truth)
-    idx = np.clip(np.searchsorted(t_truth, rec.state_t), 0, len(t_truth) - 1)
     est = np.stack(rec.temperature).astype(np.float64)
-    ref = truth[idx].astype(np.float64)
+    ref = truth_at(rec, rec.state_t)
     err = est - ref
     ok = np.isfinite(err)
     phase = np.stack(rec.phase)
-    idle = ok & np.isin(phase, (0, 2)) & np.isfinite(np.stack(rec.setpoint))
-    track = np.abs(np.stack(rec.setpoint) - ref)[idle]
+    setpoint = np.stack(rec.setpoint)
+    idle = ok & np.isin(phase, (0, 2)) & np.isfinite(setpoint)
+    track = np.abs(setpoint - ref)[idle]
     return (float(np.sqrt(np.mean(err[ok] ** 2))), float(np.max(np.abs(err[ok]))),
             float(np.mean(track)) if track.size else math.nan)
 
@@ -231,8 +251,7 @@ def plot(rec: Recording, path: pathlib.Path) -> None:
            xlabel='time, s', ylabel='segments')
     ax.legend()
     ax = axes[2]
-    idx = np.clip(np.searchsorted(tt, t), 0, len(tt) - 1)
-    err = (est - truth[idx]).ravel()
+    err = (est - truth_at(rec, t)).ravel()
     err = err[np.isfinite(err)]
     ax.hist(err, bins=120, range=(-6, 6), color='tab:gray')
     rms = np.sqrt(np.mean(err ** 2))
@@ -247,6 +266,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('-o', '--output', default='demo_output', help='output directory')
     parser.add_argument('--channel', default='239.74.163.7', help='udp_multicast group')
     parser.add_argument('--step-timeout', type=float, default=40.0)
+    parser.add_argument('--steps', type=int, default=len(SCRIPT),
+                        help='play only the first STEPS steps of the script')
     parser.add_argument('--calibration', default=None,
                         help='calibration YAML for the driver (default: the sim seed 1 one)')
     args = parser.parse_args(argv)
@@ -280,7 +301,7 @@ def main(argv: list[str] | None = None) -> int:
             if dead or time.monotonic() > deadline:
                 print(f'demo: {dead or "driver"} did not come up; see {out}/*.log')
                 return 1
-        steps = run_script(node, view, args.step_timeout, SCRIPT)
+        steps = run_script(node, view, args.step_timeout, SCRIPT[:args.steps])
         code = 0 if all(ok for *_, ok in steps) else 1
     except KeyboardInterrupt:
         steps = []

@@ -25,7 +25,7 @@ from typing import Any
 import can
 import numpy as np
 import numpy.typing as npt
-from builtin_interfaces.msg import Duration
+from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
@@ -47,7 +47,7 @@ from ted_array_driver.driver import (
     BoardState,
     CycleState,
 )
-from ted_array_driver.errors import CalibrationError, ConfigError
+from ted_array_driver.errors import CalibrationError, ConfigError, ProtocolError
 from ted_array_driver.estimation import EstimatorParams
 from ted_array_driver.excitation import ExcitationParams, ExcitationProgram
 from ted_array_driver.geometry import SEGMENTS_PER_AXIS, ArrayShape
@@ -64,6 +64,43 @@ LATENCY_WINDOW = 2000
 TIMER_PERIOD_S = HEARTBEAT_INTERVAL_S
 #: GIL switch interval of the driver process, s (Python's default is 5 ms).
 GIL_SWITCH_INTERVAL_S = 0.0005
+#: A bus failure is logged at most this often, s. Not with rclpy's throttle_duration_sec:
+#: its throttling finds its caller through inspect, which stats source files (~1 ms a call,
+#: measured), and a failing bus fails on every frame: 13 frames a cycle.
+FAILURE_LOG_INTERVAL_S = 1.0
+
+
+def _is_frame_error(exc: BaseException) -> bool:
+    """Whether a receive error concerns one frame that arrived rather than the bus.
+
+    python-can chains the OSError of a failed read or wait to the CanOperationError it
+    raises (socketcan, udp_multicast); a datagram that udp_multicast cannot turn into a
+    frame raises it from the unpacker's error instead. That frame is lost, the bus is fine:
+    no back-off, and no step towards reopening it.
+    """
+    cause = exc.__cause__
+    return (isinstance(exc, can.CanOperationError) and cause is not None
+            and not isinstance(cause, OSError))
+
+
+class _Throttle:
+    """Say yes at most once per interval (a cheap log throttle for the control thread)."""
+
+    def __init__(self, interval_s: float) -> None:
+        self.interval_s = interval_s
+        self._next_s = -math.inf
+        self.suppressed = 0
+
+    def __call__(self, now_s: float) -> bool:
+        if now_s < self._next_s:
+            self.suppressed += 1
+            return False
+        self._next_s = now_s + self.interval_s
+        return True
+
+    def take_suppressed(self) -> str:
+        n, self.suppressed = self.suppressed, 0
+        return f' ({n} more since the last report)' if n else ''
 
 
 def _f32(values: npt.ArrayLike) -> array.array[float]:
@@ -86,12 +123,19 @@ class DriverNode(Node):
         self.shape = self.core.shape
         self._lock = threading.Lock()            # guards self.core
         self._bus_lock = threading.Lock()        # serialises sends from both threads
-        self._outbox: collections.deque[CycleState] = collections.deque()
+        self._outbox: collections.deque[tuple[CycleState, int]] = collections.deque()
         self._publish_wake = self.create_guard_condition(self._publish_pending)
         self._stop = threading.Event()
         self.send_errors = 0
         self.receive_errors = 0
+        self.undecodable_frames = 0      # receive errors that were one bad frame (see above)
         self.reopens = 0
+        # Frames rejected before the core by their id alone (see _control_loop).
+        self.foreign_ids = 0
+        self._last_foreign: can.Message | None = None
+        self._foreign_after = -1         # the core's decode_errors when it was rejected
+        self._send_log = _Throttle(FAILURE_LOG_INTERVAL_S)
+        self._receive_log = _Throttle(FAILURE_LOG_INTERVAL_S)
         self._consecutive_failures = 0
         self._latencies_ms: collections.deque[float] = collections.deque(maxlen=LATENCY_WINDOW)
         self._cycle_waiters: list[Future] = []
@@ -177,6 +221,11 @@ class DriverNode(Node):
 
     def _control_loop(self) -> None:
         core = self.core
+        # Every id the codec knows (board reports, and host frames, which the core counts
+        # as another host's): anything else is rejected here, by a set lookup, without the
+        # lock, the codec and its error message (a babbling node must not cost a cycle).
+        known_ids = core.codec.board_frame_ids | core.codec.host_frame_ids
+        counters = core.counters
         next_tick = time.monotonic()
         while not self._stop.is_set():
             bus = self.bus
@@ -190,11 +239,26 @@ class DriverNode(Node):
                 msg = bus.recv(timeout=max(0.0, next_tick - time.monotonic()))
             except (can.CanError, OSError, ValueError) as exc:
                 self.receive_errors += 1
-                self.get_logger().warn(f'CAN receive failed: {exc}', throttle_duration_sec=1.0)
-                self._consecutive_failures += 1
-                self._stop.wait(0.01)
-                continue
+                if not _is_frame_error(exc):
+                    if self._receive_log(time.monotonic()):
+                        self.get_logger().warn(f'CAN receive failed: {exc}'
+                                               f'{self._receive_log.take_suppressed()}')
+                    self._consecutive_failures += 1
+                    self._stop.wait(0.01)
+                    continue
+                self.undecodable_frames += 1
+                if self._receive_log(time.monotonic()):
+                    self.get_logger().warn(f'CAN frame lost: {exc} ({exc.__cause__})'
+                                           f'{self._receive_log.take_suppressed()}')
+                msg = None
             now = time.monotonic()
+            if msg is not None and (msg.arbitration_id not in known_ids or msg.is_extended_id):
+                self.foreign_ids += 1
+                self._last_foreign = msg
+                self._foreign_after = counters.decode_errors
+                if now < next_tick:
+                    continue
+                msg = None
             frames: list[can.Message] = []
             with self._lock:
                 if msg is not None:
@@ -210,7 +274,10 @@ class DriverNode(Node):
             for result in results:
                 self._send(result.commands)
                 self._latencies_ms.append(1e3 * (time.monotonic() - now))
-                self._outbox.append(result.state)
+                # With the offset from the monotonic clock (the core's) to the wall clock (ROS
+                # time), read here back to back: stamps then follow the cycles' own times.
+                self._outbox.append(
+                    (result.state, time.time_ns() - time.monotonic_ns()))
             if results:
                 self._publish_wake.trigger()
             self._send(frames)
@@ -219,7 +286,7 @@ class DriverNode(Node):
 
     def _publish_pending(self) -> None:
         while self._outbox:
-            self._publish(self._outbox.popleft())
+            self._publish(*self._outbox.popleft())
 
     def _send(self, frames: list[can.Message]) -> None:
         if not frames:
@@ -236,8 +303,9 @@ class DriverNode(Node):
                 except (can.CanError, OSError) as exc:
                     self.send_errors += 1
                     failed = True
-                    self.get_logger().warn(f'CAN send failed: {exc}',
-                                           throttle_duration_sec=1.0)
+                    if self._send_log(time.monotonic()):
+                        self.get_logger().warn(f'CAN send failed: {exc}'
+                                               f'{self._send_log.take_suppressed()}')
         if failed:
             self._consecutive_failures += 1
             if self._consecutive_failures >= REOPEN_AFTER_FAILURES:
@@ -248,8 +316,12 @@ class DriverNode(Node):
 
     # -- publishing -------------------------------------------------------------------------------
 
-    def _publish(self, s: CycleState) -> None:
-        stamp = self.get_clock().now().to_msg()
+    def _publish(self, s: CycleState, wall_offset_ns: int) -> None:
+        # Stamp: when the cycle's readings were in (the control thread's monotonic clock,
+        # mapped to the wall clock), not when the executor got round to publishing them, so
+        # that readings line up with other recordings (the reference thermocouples).
+        stamp_ns = int(s.time_s * 1e9) + wall_offset_ns
+        stamp = Time(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000)
         frame_id = self.config.frame_id
         shape = self.shape
         msg = ArrayState()
@@ -327,13 +399,18 @@ class DriverNode(Node):
             level=DiagnosticStatus.OK, name=f'{self.get_name()}: CAN bus',
             hardware_id=f'{self.config.can.interface}:{self.config.can.channel}')
         bus.message = 'ok'
-        if self.send_errors or c.decode_errors:
+        decode_errors = c.decode_errors + self.foreign_ids
+        last_error = c.last_decode_error
+        if self._last_foreign is not None and self._foreign_after == c.decode_errors:
+            last_error = self._reason(self._last_foreign)   # the newest error was one of ours
+        if self.send_errors or self.receive_errors or decode_errors:
             bus.level = DiagnosticStatus.WARN
             bus.message = 'errors on the bus (see values)'
         bus.values = [KeyValue(key=k, value=str(v)) for k, v in (
-            ('frames_received', c.frames), ('decode_errors', c.decode_errors),
-            ('last_decode_error', c.last_decode_error), ('host_frames_seen', c.foreign_frames),
-            ('send_errors', self.send_errors), ('bus_reopens', self.reopens),
+            ('frames_received', c.frames + self.foreign_ids), ('decode_errors', decode_errors),
+            ('last_decode_error', last_error), ('host_frames_seen', c.foreign_frames),
+            ('send_errors', self.send_errors), ('receive_errors', self.receive_errors),
+            ('undecodable_frames', self.undecodable_frames), ('bus_reopens', self.reopens),
             ('cycles', c.cycles), ('late_cycles', c.late_cycles),
             ('latency_p50_ms', f'{p50:.3f}'), ('latency_p99_ms', f'{p99:.3f}'),
             ('bus_load_worst_case_pct', f'{100 * core.bus_load:.1f}'),
@@ -361,6 +438,14 @@ class DriverNode(Node):
                 ('flags', repr(flags)))]
             diag.status.append(status)
         self.diagnostics_pub.publish(diag)
+
+    def _reason(self, msg: can.Message) -> str:
+        """Return the codec's reason for rejecting ``msg`` (built at 1 Hz, not per frame)."""
+        try:
+            self.core.codec.decode(msg)
+        except ProtocolError as exc:
+            return str(exc)
+        return ''
 
     # -- ROS inputs -------------------------------------------------------------------------------
 

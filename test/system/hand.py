@@ -195,19 +195,31 @@ def segment_temps(msg: ArrayState | SimTruth) -> np.ndarray:
 
 
 def estimate_error_c(hand: SystemHand, since: float) -> tuple[float, float]:
-    """RMS and max |estimate - truth| over the states since ``since`` (nearest truth)."""
+    """RMS and max |estimate - truth| over the states since ``since``.
+
+    The truth is interpolated at each state's stamp (the time its readings were in).
+    """
     with hand._lock:
-        states = [(t, m) for t, m in hand.seen.states if t >= since]
-        truths = [(m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec, m)
-                  for _, m in hand.seen.truths]
-    if not states or not truths:
+        states = [m for t, m in hand.seen.states if t >= since]
+        truths = [m for _, m in hand.seen.truths]
+    if not states or len(truths) < 2:
         return math.nan, math.nan
-    tt = np.array([t for t, _ in truths])
+
+    def stamp(m: ArrayState | SimTruth) -> float:
+        return m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+
+    tt = np.array([stamp(m) for m in truths])
+    truth = np.stack([segment_temps(m) for m in truths])
     errors = []
-    for _, state in states:
-        stamp = state.header.stamp.sec + 1e-9 * state.header.stamp.nanosec
-        truth = truths[int(np.clip(np.searchsorted(tt, stamp), 0, len(tt) - 1))][1]
-        errors.append(segment_temps(state) - segment_temps(truth))
+    for state in states:
+        t = stamp(state)
+        k = int(np.clip(np.searchsorted(tt, t), 1, len(tt) - 1))
+        if not tt[k - 1] <= t <= tt[k]:
+            continue
+        w = (t - tt[k - 1]) / max(tt[k] - tt[k - 1], 1e-9)
+        errors.append(segment_temps(state) - ((1 - w) * truth[k - 1] + w * truth[k]))
+    if not errors:
+        return math.nan, math.nan
     err = np.stack(errors)
     err = err[np.isfinite(err)]
     return float(np.sqrt(np.mean(err ** 2))), float(np.max(np.abs(err)))
