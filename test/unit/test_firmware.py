@@ -305,3 +305,23 @@ def test_the_link_releases_frames_by_due_time_then_submission_with_or_without_la
         pending = [p for p in pending if p[0] > now]
         assert link.due(now) == [msg for _at, _order, msg in expected]
     assert link.due(math.inf) == [msg for _at, _order, msg in sorted(pending)]
+
+
+def test_the_simulation_is_deterministic_given_its_seed() -> None:
+    def run(seed: int) -> list[bytes]:
+        sim = Simulation(seed=seed)
+        codec = Codec()
+        for a in range(12):
+            sim.deliver(codec.encode_board_control(a, True, True, 0))
+        frames = []
+        for k in range(200):
+            if k % 4 == 0:
+                sim.deliver(codec.encode_heartbeat(k % 256, True))
+                for msg in codec.encode_duty_commands(np.full((12, 8), 0.3 * (k % 8 < 4))):
+                    sim.deliver(msg)
+            frames += [bytes(m.data) for m in sim.step()]
+        return frames
+
+    first = run(7)
+    assert first == run(7)
+    assert first != run(8)
