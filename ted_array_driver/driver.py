@@ -34,6 +34,7 @@ from ted_array_driver.estimation import (
 from ted_array_driver.excitation import ExcitationProgram
 from ted_array_driver.geometry import SAMPLE_RATE_HZ, SEGMENTS_PER_AXIS, ArrayShape
 from ted_array_driver.protocol import (
+    WATCHDOG_S,
     BoardFlag,
     BoardReport,
     BoardStatus,
@@ -64,8 +65,15 @@ REARM_INTERVAL_S = 0.2
 CONTROL_INTERVAL_S = 1.0
 #: The host heartbeat period, s (docs/protocol.md).
 HEARTBEAT_INTERVAL_S = 0.02
+#: A segment whose estimate is held may go on heating for this many missed readings: one
+#: unseen cycle of full heating raises a wire by 3-4 degC, which the held estimate misses.
+HELD_HEATING_STEPS = 1
 #: Configurations that load the bus more than this are refused.
 MAX_BUS_LOAD = 0.9
+#: A report that lost frames is handed over partial once its first frame is this old, in
+#: report periods: longer than one board's frames take on the bus (6 frames, < 1 ms at
+#: 1 Mbit/s), well before the cycle's deadline (0.5 periods), which takes the rest.
+PARTIAL_REPORT_AGE_PERIODS = 0.2
 
 
 def _mask_table() -> npt.NDArray[np.uint8]:
@@ -160,7 +168,8 @@ class Readings:
 
     time_s: receive time. seebeck_v: V_S (NaN = invalid). joule_a2: P = i^2 |duty|, A^2.
     peltier_w: Q = i duty V_S, W. duty: applied signed duty. current_a: drive current
-    (RMS over the driven time), A. valid: reading usable.
+    (RMS over the driven time), A. valid: reading usable (its Seebeck voltage and its drive).
+    seebeck_ok: V_S usable: valid, or only the reading's DRIVE frame was lost.
     """
 
     time_s: float
@@ -170,6 +179,7 @@ class Readings:
     duty: FloatArray
     current_a: FloatArray
     valid: BoolArray
+    seebeck_ok: BoolArray
 
 
 @dataclass(frozen=True, eq=False)
@@ -181,7 +191,33 @@ class CycleResult:
 
 
 class ArrayDriver:
-    """Estimation and control of the whole array, one cycle per estimation period."""
+    """Estimation and control of the whole array, one cycle per estimation period.
+
+    Lost frames (a marginal cable loses whole frames, and a classic report is six):
+
+    * **Partial reports.** A report that misses frames is handed over by the assembler
+      (:meth:`ReportAssembler.flush`) once its first frame is PARTIAL_REPORT_AGE_PERIODS
+      old, or when its cycle closes, and joins the cycle being assembled like a whole one.
+      A TED's reading is valid when its SEEBECK and its DRIVE frame arrived, with the
+      report's STATUS or, if that is lost, the board's previous one (latched masks). A V_S
+      whose DRIVE frame is lost still feeds the estimator, with P and Q of the duty last
+      commanded (the board applies it until the next command or its command timeout) at
+      the TED's last measured current; that changes the estimate through the slow pole
+      only (eq. 23: d0 = c0 d_ss), while V_S carries the fast response. Such a reading is
+      not ``valid`` (no static estimate: eq. 5 weighs P fully).
+    * **Gaps.** Without its V_S a segment is propagated by eq. 23 with its last V_S and
+      the commanded P and Q: HELD up to ``max_hold_s``, then INVALID (NaN) but still
+      propagated, and resumed from that state when readings return within the estimator's
+      ``max_bridge_s``; only after a longer gap is it re-initialised from eq. 5 (see
+      :mod:`ted_array_driver.estimation`).
+    * **Commands on a held estimate.** The held estimate cannot see what heating does to
+      the wire (the fast part of the response is in V_S: at full duty 3-4 degC per cycle),
+      so a HELD segment is heated at most as much as in its last OK cycle, and only for
+      HELD_HEATING_STEPS missed readings; from then on until a reading returns it may be
+      cooled or left alone, never heated. Cooling is not restricted: a held estimate errs
+      high while cooling. An INVALID segment gets zero (not observable: the safety gate
+      zeroes it). The same holds while a calibration program plays.
+    """
 
     def __init__(self, config: DriverConfig, params: EstimatorParams, now_s: float) -> None:
         self.config = config
@@ -212,6 +248,7 @@ class ArrayDriver:
         if not math.isclose(params.rate_hz, rate):
             params = params.at_rate(rate)
         self.report_period_s = 1.0 / report_rate_hz
+        self._partial_age_s = PARTIAL_REPORT_AGE_PERIODS * self.report_period_s
         self.codec = Codec(config.axes, self.profile)
         self.assembler = ReportAssembler(config.axes, self.report_period_s)
         self.decimator = Decimator(self.host_factor, self.shape) if self.host_factor > 1 else None
@@ -240,6 +277,7 @@ class ArrayDriver:
         self._current = self.shape.full(math.nan)
         self._duty_applied = self.shape.full(math.nan)
         self._report_valid = np.zeros(shape, dtype=bool)
+        self._seebeck_ok = np.zeros(shape, dtype=bool)
         self._channel_fault = np.zeros(shape, dtype=np.uint8)
         self._prev_seebeck = self.shape.full(math.nan)
         self._same_count = np.zeros(shape, dtype=np.int64)
@@ -250,6 +288,12 @@ class ArrayDriver:
         self._last_cycle_s = now_s
         self._excitation: ExcitationProgram | None = None
         self._excitation_step = 0
+        # What the boards are known to apply, for the segments whose readings are lost.
+        self._sent_duty = self.shape.full(0.0)          # the last duty commanded
+        self._sent_s = -math.inf                        # ... at this time
+        self._ok_duty = self.shape.full(0.0)            # ... in the last OK cycle
+        self._drive_current_a = self.shape.full(0.0)    # the last current measured driven
+        self._last_seebeck_v = self.shape.full(0.0)     # the last V_S the estimator used
 
     # -- configuration and commands from ROS -------------------------------------------------
 
@@ -312,6 +356,8 @@ class ArrayDriver:
         self.enabled = enabled
         self.controller.reset()
         self._control_s = -math.inf
+        if not enabled:
+            self._sent_duty.fill(0.0)
         frames = [self.heartbeat()]
         if not enabled:
             frames += self.codec.encode_duty_commands(np.zeros(self.shape.shape))
@@ -381,9 +427,9 @@ class ArrayDriver:
             self.counters.decode_errors += 1
             self.counters.last_decode_error = str(exc)
             return
-        if isinstance(frame, BoardReport):
-            report = self.assembler.feed(frame, now_s)
-        elif isinstance(frame, (BoardStatus, SeebeckFrame, DriveFrame)):
+        if isinstance(frame, (BoardStatus, SeebeckFrame, DriveFrame, BoardReport)):
+            # Reports that lost frames first, so that they keep their place before the next.
+            self._take_partial_reports(now_s)
             report = self.assembler.feed(frame, now_s)
         else:
             self.counters.foreign_frames += 1   # another host's frame on our bus
@@ -391,13 +437,24 @@ class ArrayDriver:
         if report is not None:
             self._on_report(report, now_s)
 
+    def _take_partial_reports(self, now_s: float) -> None:
+        for report, time_s in self.assembler.flush(now_s, self._partial_age_s):
+            self._on_report(report, time_s)
+
     def _on_report(self, report: BoardReport, now_s: float) -> None:
         a = report.axis
         if self._have[a]:
             # This board's next report came before the cycle was complete: close it.
-            self._close_subcycle()
+            self._close_subcycle(now_s)
+        returning = self._store_report(report, now_s)
+        if not returning and np.all(self._have | self.stale):
+            self._close_subcycle(now_s)
+
+    def _store_report(self, report: BoardReport, now_s: float) -> bool:
+        """Put a board's report into the sub-cycle; return whether the board was stale."""
+        a = report.axis
         self.counters.reports[a] += 1
-        self.last_seen_s[a] = now_s
+        self.last_seen_s[a] = max(self.last_seen_s[a], now_s)
         # A board that (re)appears joins the cycle being assembled; the cycle then waits for
         # the others until the deadline instead of closing on this board alone.
         returning = bool(self.stale[a])
@@ -414,21 +471,29 @@ class ArrayDriver:
             _FAULT_OF_MASK[status.saturated_mask, 0] | _FAULT_OF_MASK[status.open_mask, 1]
             | _FAULT_OF_MASK[status.overcurrent_mask, 2])
         faults = self._channel_fault[a]
-        self._report_valid[a] = np.isfinite(self._seebeck[a]) & (faults == 0)
+        # A TED's reading needs its Seebeck and its DRIVE frame (a partial report has NaN
+        # where a frame is missing; the applied duty of a whole report is never NaN).
+        self._seebeck_ok[a] = np.isfinite(self._seebeck[a]) & (faults == 0)
+        self._report_valid[a] = self._seebeck_ok[a] & np.isfinite(self._duty_applied[a])
         if not self._have.any():
             self._sub_started_s = now_s
+            self._sub_time_s = now_s
         self._have[a] = True
-        self._sub_time_s = now_s
-        if not returning and np.all(self._have | self.stale):
-            self._close_subcycle()
+        self._sub_time_s = max(self._sub_time_s, now_s)
+        return returning
 
-    def _close_subcycle(self) -> None:
+    def _close_subcycle(self, now_s: float) -> None:
         if not self._have.any():
             return
+        # The deadline of this cycle: what the boards still missing have sent of their
+        # reports belongs to it, however little.
+        for report, time_s in self.assembler.flush(now_s, 0.0, ~self._have):
+            self._store_report(report, time_s)
         missing = ~self._have
         for arr in (self._seebeck, self._current, self._duty_applied):
             arr[missing] = math.nan
         self._report_valid[missing] = False
+        self._seebeck_ok[missing] = False
         self._channel_fault[missing] = 0
         # Stuck channels: the same Seebeck reading, bit for bit, report after report.
         same = self._have[:, None] & (self._seebeck == self._prev_seebeck)
@@ -443,7 +508,8 @@ class ArrayDriver:
                 joule = self._current * self._current * np.abs(self._duty_applied)
             self._ready.append(Readings(
                 self._sub_time_s, self._seebeck.copy(), joule, peltier,
-                self._duty_applied.copy(), self._current.copy(), valid))
+                self._duty_applied.copy(), self._current.copy(), valid,
+                self._seebeck_ok.copy()))
         else:
             window = self.decimator.push(self._seebeck, self._current, self._duty_applied,
                                          valid)
@@ -452,7 +518,7 @@ class ArrayDriver:
                     current = np.sqrt(window.joule_a2 / np.abs(window.duty))
                 self._ready.append(Readings(
                     self._sub_time_s, window.seebeck_v, window.joule_a2, window.peltier_w,
-                    window.duty, np.nan_to_num(current), window.valid))
+                    window.duty, np.nan_to_num(current), window.valid, window.valid))
         self._have[:] = False
         self._sub_started_s = math.inf
 
@@ -467,18 +533,19 @@ class ArrayDriver:
         if newly_stale.any():
             self.stale |= newly_stale
             self.counters.stale_events += newly_stale
+        self._take_partial_reports(now_s)
         if self._have.any() and (
                 np.all(self._have | self.stale)
                 or now_s - self._sub_started_s > 0.5 * self.report_period_s):
             self.counters.late_cycles += int(not np.all(self._have | self.stale))
-            self._close_subcycle()
+            self._close_subcycle(now_s)
         if (not self._ready and self.stale.all()
                 and now_s - self._last_cycle_s >= self.report_period_s * self.host_factor):
             # No board is talking: keep cycling on empty readings, so that the state (every
             # board stale, zero duty) is still published and every output stays commanded off.
             nan = self.shape.full(math.nan)
-            self._ready.append(Readings(now_s, nan, nan, nan, nan, nan,
-                                        np.zeros(self.shape.shape, dtype=bool)))
+            none = np.zeros(self.shape.shape, dtype=bool)
+            self._ready.append(Readings(now_s, nan, nan, nan, nan, nan, none, none))
         results = [self._run_cycle(readings) for readings in self._ready]
         self._ready.clear()
         return results
@@ -490,6 +557,27 @@ class ArrayDriver:
             return math.nan
         return self._hx_c
 
+    def _drive_inputs(self, readings: Readings) -> tuple[FloatArray, FloatArray]:
+        """Return P (A^2) and Q (W) for the estimator, the drive of lost DRIVE frames filled in.
+
+        Where a reading's DRIVE frame (or the whole report) is lost, the board applied the
+        duty last commanded (it holds a command until the next one or its 100 ms command
+        timeout; docs/protocol.md): P and Q are that duty's, at the TED's last measured
+        drive current and with the reading's V_S, or else the last V_S the estimator used.
+        """
+        lost = np.isnan(readings.duty)
+        if not lost.any():
+            return readings.joule_a2, readings.peltier_w
+        sent = self._sent_duty if readings.time_s - self._sent_s <= WATCHDOG_S else 0.0
+        duty = np.where(lost, sent, readings.duty)
+        current = np.where(lost, self._drive_current_a, readings.current_a)
+        seebeck = np.where(np.isfinite(readings.seebeck_v), readings.seebeck_v,
+                           self._last_seebeck_v)
+        with np.errstate(invalid='ignore'):
+            joule = np.where(lost, current * current * np.abs(duty), readings.joule_a2)
+            peltier = np.where(lost, current * duty * seebeck, readings.peltier_w)
+        return joule, peltier
+
     def _run_cycle(self, readings: Readings) -> CycleResult:
         cfg = self.config
         time_s, seebeck, joule, valid = (readings.time_s, readings.seebeck_v,
@@ -500,8 +588,13 @@ class ArrayDriver:
         dt_s = 1.0 / cfg.estimation_rate_hz
         hx_c = self._heat_exchanger(time_s)
         stuck = self._same_count >= STUCK_REPORTS
-        estimate = self.estimator.step(hx_c, joule, seebeck, valid & ~stuck,
-                                       peltier_w=readings.peltier_w)
+        joule_in, peltier_in = self._drive_inputs(readings)
+        usable = readings.seebeck_ok & ~stuck
+        estimate = self.estimator.step(hx_c, joule_in, seebeck, usable, peltier_w=peltier_in)
+        with np.errstate(invalid='ignore'):
+            driven = np.isfinite(readings.current_a) & (np.abs(readings.duty) > 0.0)
+        np.copyto(self._drive_current_a, readings.current_a, where=driven)
+        np.copyto(self._last_seebeck_v, seebeck, where=usable)
         dynamic_c = estimate.temp_c.copy()
         static_c = static_estimate(hx_c, joule, seebeck, self.params,
                                    peltier_w=readings.peltier_w)
@@ -546,7 +639,17 @@ class ArrayDriver:
         static_or_held = np.where(np.isfinite(static_c), static_c, dynamic_c)
         temps = (dynamic_c, static_or_held) if cfg.feedback != 'reference' else (
             dynamic_c, static_or_held, feedback_c)
+        # Heating on a held estimate: no more than the last valid cycle commanded, and only
+        # while the gap is at most HELD_HEATING_STEPS readings long (class docstring).
+        held = estimate.status == SegmentStatus.HELD
+        if held.any():
+            heat_cap = np.where(estimate.hold_steps <= HELD_HEATING_STEPS,
+                                np.maximum(self._ok_duty, 0.0), 0.0)
+            duty = np.where(held, np.minimum(duty, heat_cap), duty)
         duty, refused = limit_duty(duty, temps, active, axis_ok, self.enabled, cfg.safety)
+        np.copyto(self._ok_duty, duty, where=estimate.status == SegmentStatus.OK)
+        np.copyto(self._sent_duty, duty)
+        self._sent_s = time_s
         fault[refused] |= np.uint8(SegmentFault.OVER_TEMPERATURE)
         commands = self.codec.encode_duty_commands(duty)
         phase = plan.phase.copy()

@@ -50,12 +50,27 @@ mistake to a positional argument of a call written for the two-input API.
 Invalid samples
 ---------------
 A sample of a segment is usable when its ``valid`` flag is set and V_S, P, Q and T_C are
-finite. A segment that misses samples is propagated by eq. 23 with its last usable V_S held (status
-``HELD``, ``hold_steps`` counting the missed samples) for at most ``max_hold_s``; beyond, its
-estimate is NaN (status ``INVALID``). The next usable sample re-initialises it from the static
-estimate. A NaN P or Q makes the sample unusable and the last finite P or Q is used in its
-place. A NaN T_C makes every segment's sample unusable. Never-initialised segments are
-``INVALID``.
+finite. A segment that misses samples is propagated by eq. 23 with its last usable V_S held
+(status ``HELD``, ``hold_steps`` counting the missed samples) for at most ``max_hold_s``;
+beyond, its estimate is NaN (status ``INVALID``), but the model keeps running underneath
+(``bridged_temp_c``) for up to ``max_bridge_s``: a usable sample within that resumes the
+segment from its propagated state, a later one re-initialises it from the static estimate.
+A NaN P or Q makes the sample unusable and the last finite P or Q is used in its place; a
+finite P or Q of an unusable sample is used as it is (the driver passes those of the duty
+it commanded through a gap). A NaN T_C makes every segment's sample unusable (the last
+finite T_C is used). Never-initialised segments are ``INVALID``.
+
+Why resume, and why ``max_bridge_s`` = 2 s: eq. 5 is exact at steady state only; in a
+transient it misses the part of the response still to come (the seed's known weakness: the
+wire lags the TED, and after a cooling step eq. 5 reads ~25 degC for a wire at 56), and an
+estimate that reads low makes the controller heat. The propagated state carries the
+transient; what it lacks is the V_S of the gap, so its error grows with the gap, while that
+of eq. 5 shrinks as the plant settles, with the time constant tau of eq. 20 (2.0-2.7 s in
+the shipped calibration of the simulated hand, 3 s in the seed). The two cross near one
+tau: with a board of the simulated hand silent for 0.3, 1 and 2 s (outputs off meanwhile),
+the rms error over the 3 s after the gap is 1.5, 2.5 and 3.9 degC resuming against 7.5,
+6.9 and 5.1 re-initialising, and resuming never read more than 5 degC below a wire being
+heated (eq. 5: 22 degC); after 3-4 s eq. 5 is the better in rms. Hence 2 s, about one tau.
 """
 
 from __future__ import annotations
@@ -91,6 +106,9 @@ SEED_ALPHA = 0.5
 SEED_ESTIMATION_RATE_HZ = 50.0
 #: Longest gap bridged by holding the last valid V_S, s.
 DEFAULT_MAX_HOLD_S = 0.1
+#: Longest gap after which a segment resumes from its propagated state, s: about one time
+#: constant tau of eq. 20 (module docstring, "Why resume").
+DEFAULT_MAX_BRIDGE_S = 2.0
 
 
 class SegmentStatus(IntEnum):
@@ -101,7 +119,9 @@ class SegmentStatus(IntEnum):
     HELD = 1
     """Propagated by the model with the last valid V_S; ``hold_steps`` samples missed."""
     INVALID = 2
-    """No estimate (NaN): never initialised, or the gap outlasted ``max_hold_s``."""
+    """No estimate (NaN): never initialised, or the gap outlasted ``max_hold_s``.
+
+    Within ``max_bridge_s`` the model still runs underneath (``bridged_temp_c``)."""
 
 
 def _segment_list(mask: npt.NDArray[np.bool_], limit: int = 6) -> str:
@@ -346,6 +366,9 @@ class EstimatorState(NamedTuple):
         last_heat_exchanger_c: last finite T_C, degC (NaN before the first).
         status: :class:`SegmentStatus` codes, uint8.
         hold_steps: consecutive unusable samples so far (0 when OK), int64.
+        bridged_temp_c: the model's propagated T_{t-1}, degC, of the segments that are
+            INVALID but still within ``max_bridge_s`` of their last usable sample (they
+            resume from it); NaN elsewhere. None is all NaN.
 
     """
 
@@ -356,6 +379,7 @@ class EstimatorState(NamedTuple):
     last_heat_exchanger_c: float
     status: StatusArray
     hold_steps: CountArray
+    bridged_temp_c: FloatArray | None = None
 
 
 class Measurement(NamedTuple):
@@ -386,7 +410,8 @@ def initial_state(shape: ArrayShape = DEFAULT_SHAPE) -> EstimatorState:
         last_joule_a2=shape.full(math.nan), last_peltier_w=shape.full(math.nan),
         last_heat_exchanger_c=math.nan,
         status=np.full(shape.shape, SegmentStatus.INVALID, dtype=np.uint8),
-        hold_steps=np.zeros(shape.shape, dtype=np.int64))
+        hold_steps=np.zeros(shape.shape, dtype=np.int64),
+        bridged_temp_c=shape.full(math.nan))
 
 
 def max_hold_steps(max_hold_s: float, rate_hz: float) -> int:
@@ -396,8 +421,20 @@ def max_hold_steps(max_hold_s: float, rate_hz: float) -> int:
     return int(math.floor(max_hold_s * rate_hz + 1e-9))
 
 
+def max_bridge_steps(max_bridge_s: float, max_hold_s: float, rate_hz: float) -> int:
+    """Return after how many missed samples a segment still resumes from its model state.
+
+    At least :func:`max_hold_steps`: a held segment always resumes from its state.
+    """
+    if not (math.isfinite(max_bridge_s) and max_bridge_s >= 0.0):
+        raise ValueError(f'max_bridge_s must be finite and >= 0, got {max_bridge_s!r}')
+    return max(max_hold_steps(max_hold_s, rate_hz), int(math.floor(max_bridge_s * rate_hz
+                                                                   + 1e-9)))
+
+
 def estimator_step(state: EstimatorState, measurement: Measurement, params: EstimatorParams,
-                   max_hold_s: float = DEFAULT_MAX_HOLD_S) -> EstimatorState:
+                   max_hold_s: float = DEFAULT_MAX_HOLD_S,
+                   max_bridge_s: float = DEFAULT_MAX_BRIDGE_S) -> EstimatorState:
     """Advance the eq. 23 estimator of the whole array by one sample (pure function).
 
     The reference implementation of the rules in the module docstring; allocates its
@@ -408,6 +445,8 @@ def estimator_step(state: EstimatorState, measurement: Measurement, params: Esti
         measurement: this sample; arrays shape (axes, segments).
         params: the model at the rate of the samples.
         max_hold_s: longest gap bridged by holding V_S, s.
+        max_bridge_s: longest gap after which a segment resumes from its propagated state
+            instead of re-initialising from eq. 5, s.
 
     Returns:
         The new state; its ``temp_c`` is this sample's estimate (NaN where INVALID).
@@ -427,9 +466,17 @@ def estimator_step(state: EstimatorState, measurement: Measurement, params: Esti
     joule_known = np.isfinite(joule)
     peltier_known = np.isfinite(peltier)
     usable = valid & np.isfinite(seebeck) & joule_known & peltier_known & hx_known
-    running = state.status != SegmentStatus.INVALID
+    invalid = state.status == SegmentStatus.INVALID
+    bridged_prev = (state.bridged_temp_c if state.bridged_temp_c is not None
+                    else np.full(shape, math.nan))
+    was_bridging = invalid & np.isfinite(bridged_prev)
+    running = ~invalid | was_bridging   # the model has a state T_{t-1}
+    temp_prev = np.where(was_bridging, bridged_prev, state.temp_c)
     hold_steps = np.where(usable, 0, state.hold_steps + 1)
-    held = ~usable & running & (hold_steps <= max_hold_steps(max_hold_s, params.rate_hz))
+    unused = ~usable & running
+    held = unused & (hold_steps <= max_hold_steps(max_hold_s, params.rate_hz))
+    bridging = unused & ~held & (
+        hold_steps <= max_bridge_steps(max_bridge_s, max_hold_s, params.rate_hz))
     fresh = usable & ~running
 
     tc_c = temp_hx_c if hx_known else state.last_heat_exchanger_c
@@ -437,7 +484,7 @@ def estimator_step(state: EstimatorState, measurement: Measurement, params: Esti
     peltier_used = np.where(peltier_known, peltier, state.last_peltier_w)
     seebeck_used = np.where(usable, seebeck, state.last_seebeck_v)
     # eq. 21 under the constraints of eq. 22 (= eq. 23); a held segment sees V_t = V_{t-1}.
-    model_c = (params.a1 * state.temp_c + params.c0 * tc_c + params.d0_c_per_a2 * joule_used
+    model_c = (params.a1 * temp_prev + params.c0 * tc_c + params.d0_c_per_a2 * joule_used
                + params.e0_c_per_w * peltier_used + params.b0_c_per_v * seebeck_used
                + params.b1_c_per_v * state.last_seebeck_v)
     # Start-up and re-initialisation from eq. 5, with V_{t-1} = V_t: no start-up transient.
@@ -451,7 +498,8 @@ def estimator_step(state: EstimatorState, measurement: Measurement, params: Esti
         temp_c=temp_c, last_seebeck_v=seebeck_used,
         last_joule_a2=joule_used, last_peltier_w=peltier_used, last_heat_exchanger_c=tc_c,
         status=status,
-        hold_steps=hold_steps)
+        hold_steps=hold_steps,
+        bridged_temp_c=np.where(bridging, model_c, math.nan))
 
 
 class EstimatorOutput(NamedTuple):
@@ -494,10 +542,13 @@ class DynamicEstimator:
     _T_PREV, _V_PREV, _P, _Q, _V, _TC = range(6)
     _ROWS = 6
 
-    def __init__(self, params: EstimatorParams, max_hold_s: float = DEFAULT_MAX_HOLD_S) -> None:
+    def __init__(self, params: EstimatorParams, max_hold_s: float = DEFAULT_MAX_HOLD_S,
+                 max_bridge_s: float = DEFAULT_MAX_BRIDGE_S) -> None:
         """Create an estimator with every segment INVALID until its first valid sample."""
         self._max_hold_steps = max_hold_steps(max_hold_s, params.rate_hz)
+        self._max_bridge_steps = max_bridge_steps(max_bridge_s, max_hold_s, params.rate_hz)
         self._max_hold_s = float(max_hold_s)
+        self._max_bridge_s = float(max_bridge_s)
         shape = params.array_shape
         self._shape = shape.shape
         self._size = shape.size
@@ -512,6 +563,9 @@ class DynamicEstimator:
         self._temp_flat = self._temp_c.reshape(shape.size)
         self._static_c = shape.full(math.nan)
         self._scratch = shape.full(math.nan)
+        self._bridged_c = shape.full(math.nan)      # EstimatorState.bridged_temp_c
+        self._bridging = np.zeros(shape.shape, dtype=np.bool_)
+        self._any_bridging = False
         self._last_hx_c = math.nan
         self._status = np.full(shape.shape, _INVALID, dtype=np.uint8)
         self._hold_steps = np.zeros(shape.shape, dtype=np.int64)
@@ -548,7 +602,7 @@ class DynamicEstimator:
         return EstimatorState(
             self._temp_c.copy(), latest[self._V].copy(), latest[self._P].copy(),
             latest[self._Q].copy(), self._last_hx_c, self._status.copy(),
-            self._hold_steps.copy())
+            self._hold_steps.copy(), self._bridged_c.copy())
 
     def set_state(self, state: EstimatorState) -> None:
         """Overwrite the state (arrays shape (axes, segments))."""
@@ -564,7 +618,18 @@ class DynamicEstimator:
         self._last_hx_c = float(state.last_heat_exchanger_c)
         self._status[...] = state.status
         self._hold_steps[...] = state.hold_steps
+        if state.bridged_temp_c is None:
+            self._bridged_c.fill(math.nan)
+        else:
+            if np.shape(state.bridged_temp_c) != self._shape:
+                raise ValueError(f'state arrays must have shape {self._shape}')
+            self._bridged_c[...] = state.bridged_temp_c
         np.not_equal(self._status, _INVALID, out=self._running)
+        np.isfinite(self._bridged_c, out=self._bridging)
+        self._bridging &= ~self._running
+        self._bridged_c[~self._bridging] = math.nan
+        self._any_bridging = bool(self._bridging.any())
+        self._running |= self._bridging
         self._all_ok = bool(np.all(self._status == _OK))
 
     def reset(self) -> None:
@@ -643,8 +708,11 @@ class DynamicEstimator:
         p = self._params
         usable, unusable, mask, held = self._usable, self._unusable, self._mask, self._held
         running, temp, static = self._running, self._temp_c, self._static_c
+        bridging, bridged = self._bridging, self._bridged_c
         inputs = self._stacks[self._latest]
-        _, v_prev, row_p, row_q, row_v, row_tc = self._rows[self._latest]
+        t_prev, v_prev, row_p, row_q, row_v, row_tc = self._rows[self._latest]
+        if self._any_bridging:   # INVALID, NaN in temp: T_{t-1} is the propagated state
+            np.copyto(t_prev, bridged, where=bridging)
         hx_known = math.isfinite(tc_c)
         if not hx_known:
             tc_c = self._last_hx_c
@@ -679,12 +747,19 @@ class DynamicEstimator:
             np.copyto(temp, static, where=mask)
         self._hold_steps += 1
         np.copyto(self._hold_steps, 0, where=usable)
+        unusable &= running                  # the segments the model propagates unseen
         np.less_equal(self._hold_steps, self._max_hold_steps, out=held)
-        held &= running
         held &= unusable
+        np.less_equal(self._hold_steps, self._max_bridge_steps, out=bridging)
+        bridging &= unusable
+        bridging &= ~held
+        bridged.fill(math.nan)
+        np.copyto(bridged, temp, where=bridging)
+        self._any_bridging = bool(np.count_nonzero(bridging))
         np.logical_or(usable, held, out=running)
         np.logical_not(running, out=mask)
         np.copyto(temp, math.nan, where=mask)
+        running |= bridging
         self._status.fill(_INVALID)
         np.copyto(self._status, _OK, where=usable)
         np.copyto(self._status, _HELD, where=held)
@@ -708,7 +783,8 @@ class SimulationResult(NamedTuple):
 def simulate(params: EstimatorParams, heat_exchanger_c: npt.ArrayLike, joule_a2: npt.ArrayLike,
              seebeck_v: npt.ArrayLike, valid: npt.ArrayLike | None = None,
              max_hold_s: float = DEFAULT_MAX_HOLD_S, *,
-             peltier_w: npt.ArrayLike) -> SimulationResult:
+             peltier_w: npt.ArrayLike,
+             max_bridge_s: float = DEFAULT_MAX_BRIDGE_S) -> SimulationResult:
     """Run the eq. 23 estimator over a recorded sequence at ``params.rate_hz``.
 
     A loop over time, vectorised over segments; starts every segment from its static estimate.
@@ -721,6 +797,7 @@ def simulate(params: EstimatorParams, heat_exchanger_c: npt.ArrayLike, joule_a2:
         valid: usable flags, shape (n, axes, segments); None means all valid.
         max_hold_s: longest gap bridged by holding V_S, s.
         peltier_w: Q, W, shape (n, axes, segments) (keyword-only, required).
+        max_bridge_s: longest gap after which a segment resumes from its propagated state, s.
 
     Returns:
         Estimates and status per sample.
@@ -739,7 +816,7 @@ def simulate(params: EstimatorParams, heat_exchanger_c: npt.ArrayLike, joule_a2:
     mask = None if valid is None else np.asarray(valid, dtype=np.bool_)
     if mask is not None and mask.shape != expected:
         raise ValueError(f'valid must have shape {expected}, got {mask.shape}')
-    estimator = DynamicEstimator(params, max_hold_s)
+    estimator = DynamicEstimator(params, max_hold_s, max_bridge_s)
     temp_c = np.empty(expected)
     status = np.empty(expected, dtype=np.uint8)
     for t in range(n):

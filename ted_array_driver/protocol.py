@@ -220,11 +220,21 @@ class DriveFrame(NamedTuple):
     duty: tuple[float, ...]
 
 
+#: ``BoardReport.parts`` of a whole report: all six classic frames (bit k = ReportPart k).
+REPORT_PARTS_ALL = 0b111111
+
+
 class BoardReport(NamedTuple):
-    """One whole report of a board: what REPORT_FD decodes to, and what the assembler builds.
+    """One report of a board: what REPORT_FD decodes to, and what the assembler builds.
 
     ``seebeck_v`` (V, NaN = invalid), ``current_a`` (A, NaN = n/a) and ``duty`` (-1..1) have
     8 entries, TED 0..7. ``status.axis`` and ``status.counter`` equal ``axis`` and ``counter``.
+
+    ``parts``: the classic frames it was built from, bit k = :class:`ReportPart` k;
+    :data:`REPORT_PARTS_ALL` (the default) for a whole report. A *partial* report
+    (:meth:`ReportAssembler.flush`) has NaN in ``seebeck_v``, ``current_a`` and ``duty``
+    where its SEEBECK or DRIVE frame is missing; without its STATUS frame (bit 0 clear) its
+    ``status`` is the board's previous one (see :meth:`ReportAssembler.flush`).
     """
 
     axis: int
@@ -233,6 +243,12 @@ class BoardReport(NamedTuple):
     seebeck_v: tuple[float, ...]
     current_a: tuple[float, ...]
     duty: tuple[float, ...]
+    parts: int = REPORT_PARTS_ALL
+
+    @property
+    def complete(self) -> bool:
+        """Whether every frame of the report arrived (always True for REPORT_FD)."""
+        return self.parts == REPORT_PARTS_ALL
 
 
 class ReportBatch(NamedTuple):
@@ -309,7 +325,7 @@ class ReportBatch(NamedTuple):
             status = _new(BoardStatus, (a, c, BoardFlag(flags), saturated, open_mask,
                                         overcurrent, temp_c, divider))
             out.append(_new(BoardReport, (a, c, status, tuple(seebeck_v), tuple(current_a),
-                                          tuple(duty))))
+                                          tuple(duty), REPORT_PARTS_ALL)))
         return out
 
 
@@ -511,7 +527,7 @@ def _report_fd_decoder(axis: int, crc_seed: int) -> _Decoder:
         return _new(BoardReport, (
             axis, counter, status,
             _seebeck_from_int((v >> 64) & _M64) + _seebeck_from_int((v >> 128) & _M64),
-            current_a + current_b + current_c, duty_a + duty_b + duty_c))
+            current_a + current_b + current_c, duty_a + duty_b + duty_c, REPORT_PARTS_ALL))
     return decode
 
 
@@ -1119,32 +1135,41 @@ def _payloads(fields: npt.NDArray[np.int64]) -> npt.NDArray[np.uint64]:
 
 # -- assembling classic reports --------------------------------------------------------------
 
-_PARTS_COMPLETE = 0b111111
+_PARTS_COMPLETE = REPORT_PARTS_ALL
+# Slot layout: [received parts bit mask, the 6 part values, first frame time, last frame time].
+_SLOT_FIRST_S = 7
+_SLOT_LAST_S = 8
+_NAN2, _NAN3, _NAN4 = (math.nan,) * 2, (math.nan,) * 3, (math.nan,) * 4
 
 
 class AssemblerCounts(NamedTuple):
     """Per-board counters of a :class:`ReportAssembler`, each int64 of shape (axes,)."""
 
-    completed: npt.NDArray[np.int64]   #: reports returned
-    abandoned: npt.NDArray[np.int64]   #: reports started but given up incomplete
+    completed: npt.NDArray[np.int64]   #: whole reports returned
+    abandoned: npt.NDArray[np.int64]   #: reports started but never completed (partial or not)
     gaps: npt.NDArray[np.int64]        #: reports of which no frame arrived (by counter, mod 16)
     duplicates: npt.NDArray[np.int64]  #: frames received twice (dropped)
-    stale: npt.NDArray[np.int64]       #: frames older than the report being assembled (dropped)
+    stale: npt.NDArray[np.int64]       #: frames older than the report being assembled, or
+    #: late frames of a report already handed over partial (dropped)
+    partial: npt.NDArray[np.int64]     #: of the abandoned, those handed over by flush()
 
 
 class _Board:
     """Assembly state of one board: at most two reports in progress (newest and newest-1)."""
 
-    __slots__ = ('newest', 'done', 'last_time_s', 'slots', 'completed', 'abandoned', 'gaps',
-                 'duplicates', 'stale')
+    __slots__ = ('newest', 'done', 'flushed', 'status', 'last_time_s', 'slots', 'completed',
+                 'abandoned', 'gaps', 'duplicates', 'stale', 'partial')
 
     def __init__(self) -> None:
         self.newest = -1            # counter of the newest report started, -1 = none yet
         self.done = -1              # counter of the last report completed, -1 = none
+        self.flushed = -1           # counter of the last report handed over partial, -1 = none
+        self.status: BoardStatus | None = None   # the newest STATUS received (partials)
         self.last_time_s = -math.inf
-        # counter -> [received parts bit mask, the 6 part values]
+        # counter -> slot (see _SLOT_FIRST_S)
         self.slots: dict[int, list[object]] = {}
         self.completed = self.abandoned = self.gaps = self.duplicates = self.stale = 0
+        self.partial = 0
 
 
 class ReportAssembler:
@@ -1159,6 +1184,13 @@ class ReportAssembler:
     one that was already received is a duplicate; both are dropped. Counter differences are
     taken mod 16 (1..7 ahead = newer), so after a silence of more than 8 report periods a
     board's history is forgotten (a wrapped counter would be ambiguous).
+
+    A report that lost frames is not wasted: :meth:`flush` hands over, as a *partial*
+    report (``complete`` False), every report still in progress whose first frame is old
+    enough, so that its surviving frames reach the cycle they belong to. Call it at the
+    deadline of that cycle, or with a ``min_age_s`` longer than the spread of one board's
+    frames on the bus (the driver does both). Reports are returned in counter order per
+    board by :meth:`feed` and :meth:`flush` together.
 
     An FD :class:`BoardReport` may be fed too: it is returned as it is, unless it is a
     duplicate or stale, and it is counted in the same way.
@@ -1177,10 +1209,13 @@ class ReportAssembler:
         self.report_period_s = float(report_period_s)
         self._forget_after_s = 8.0 * self.report_period_s
         self._boards = [_Board() for _ in range(axes)]
+        # No report in progress started before this (a lower bound): flush's fast exit.
+        self._oldest_s = math.inf
 
     def reset(self) -> None:
         """Forget every report in progress and every counter (e.g. after reopening the bus)."""
         self._boards = [_Board() for _ in range(self.axes)]
+        self._oldest_s = math.inf
 
     def counts(self) -> AssemblerCounts:
         """Return the per-board counters since construction or :meth:`reset`."""
@@ -1222,7 +1257,14 @@ class ReportAssembler:
                     del slots[old]
                     board.abandoned += 1
                 board.newest = counter
-                slot = slots[counter] = [0, None, None, None, None, None, None]
+                time_s = float(time_s)
+                slot = slots[counter] = [0, None, None, None, None, None, None, time_s,
+                                         time_s]
+                if time_s < self._oldest_s:
+                    self._oldest_s = time_s
+            elif counter == board.flushed:
+                board.stale += 1    # too late: its report was handed over without it
+                return None
             elif counter == board.done or counter == board.newest:
                 board.duplicates += 1
                 return None
@@ -1238,6 +1280,12 @@ class ReportAssembler:
         mask |= bit
         slot[0] = mask
         slot[part + 1] = frame
+        slot[_SLOT_LAST_S] = float(time_s)
+        if not part:
+            assert isinstance(frame, BoardStatus)
+            previous = board.status
+            if previous is None or 1 <= (counter - previous.counter) & 15 <= 7:
+                board.status = frame
         if mask != _PARTS_COMPLETE:
             return None
         # Complete: return it, and give up the older report if it is still in progress (the
@@ -1249,11 +1297,64 @@ class ReportAssembler:
         board.completed += 1
         return _build_report(axis, counter, slot)
 
+    def flush(self, now_s: float, min_age_s: float = 0.0,
+              boards: Sequence[bool] | npt.NDArray[np.bool_] | None = None
+              ) -> list[tuple[BoardReport, float]]:
+        """Hand over the reports in progress whose first frame is ``min_age_s`` old at ``now_s``.
+
+        Only of the boards where ``boards`` (one flag per board) is set, if given.
+
+        Returns ``(report, time_s)`` pairs, ``time_s`` the receive time of the report's last
+        frame, in counter order per board. Each report is partial (``complete`` False): NaN
+        in ``seebeck_v`` for a missing SEEBECK frame and in ``current_a`` and ``duty`` for a
+        missing DRIVE frame, ``parts`` the frames that arrived. Without its STATUS frame a
+        report gets the board's newest STATUS in its place, with this report's counter and
+        ``heat_exchanger_c`` NaN: its flags and masks are those of an earlier window (the
+        open and over-current masks are latched, so they still hold unless faults were
+        cleared meanwhile; the saturated mask is per window: a saturation in the lost
+        window goes unnoticed, but its Seebeck value is still the mean of its valid samples).
+        A report with neither is not handed over. Every report flushed counts as
+        abandoned, those handed over also as partial; frames of it that arrive later are
+        counted as stale. Cheap when nothing is due: call it often.
+        """
+        if now_s - self._oldest_s < min_age_s:
+            return []
+        out: list[tuple[BoardReport, float]] = []
+        oldest = math.inf
+        for axis, board in enumerate(self._boards):
+            slots = board.slots
+            if not slots:
+                continue
+            chosen = boards is None or bool(boards[axis])
+            # Oldest first; newest-1 started before newest, so the two are due in that order.
+            for counter in ((board.newest - 1) & 15, board.newest):
+                slot = slots.get(counter)
+                if slot is None:
+                    continue
+                first_s = slot[_SLOT_FIRST_S]
+                assert isinstance(first_s, float)
+                if not chosen or now_s - first_s < min_age_s:
+                    oldest = min(oldest, first_s)
+                    break
+                del slots[counter]
+                board.flushed = counter
+                board.abandoned += 1
+                report = _build_partial(axis, counter, slot, board.status)
+                if report is None:
+                    continue
+                board.partial += 1
+                last_s = slot[_SLOT_LAST_S]
+                assert isinstance(last_s, float)
+                out.append((report, last_s))
+        self._oldest_s = oldest
+        return out
+
     def _expire(self, board: _Board, time_s: float) -> None:
         if time_s - board.last_time_s > self._forget_after_s and board.newest >= 0:
             board.abandoned += len(board.slots)
             board.slots.clear()
-            board.newest = board.done = -1
+            board.newest = board.done = board.flushed = -1
+            board.status = None
         if time_s > board.last_time_s:
             board.last_time_s = time_s
 
@@ -1280,14 +1381,33 @@ class ReportAssembler:
 
 
 def _build_report(axis: int, counter: int, slot: list[object]) -> BoardReport:
-    status, sa, sb, da, db, dc = slot[1:]
+    status, sa, sb, da, db, dc = slot[1:_SLOT_FIRST_S]
     assert isinstance(status, BoardStatus)
     assert isinstance(sa, SeebeckFrame) and isinstance(sb, SeebeckFrame)
     assert isinstance(da, DriveFrame) and isinstance(db, DriveFrame)
     assert isinstance(dc, DriveFrame)
     return _new(BoardReport, (axis, counter, status, sa.seebeck_v + sb.seebeck_v,
                               da.current_a + db.current_a + dc.current_a,
-                              da.duty + db.duty + dc.duty))
+                              da.duty + db.duty + dc.duty, _PARTS_COMPLETE))
+
+
+def _build_partial(axis: int, counter: int, slot: list[object],
+                   previous: BoardStatus | None) -> BoardReport | None:
+    """Return the partial report of an incomplete slot (None: no status to go with it)."""
+    status, sa, sb, da, db, dc = slot[1:_SLOT_FIRST_S]
+    mask = slot[0]
+    assert isinstance(mask, int)
+    if not isinstance(status, BoardStatus):
+        if previous is None:
+            return None
+        status = previous._replace(counter=counter, heat_exchanger_c=math.nan)
+    seebeck = ((sa.seebeck_v if isinstance(sa, SeebeckFrame) else _NAN4)
+               + (sb.seebeck_v if isinstance(sb, SeebeckFrame) else _NAN4))
+    drives = [(d.current_a, d.duty) if isinstance(d, DriveFrame) else (nan, nan)
+              for d, nan in ((da, _NAN3), (db, _NAN3), (dc, _NAN2))]
+    return BoardReport(axis, counter, status, seebeck,
+                       drives[0][0] + drives[1][0] + drives[2][0],
+                       drives[0][1] + drives[1][1] + drives[2][1], mask)
 
 
 # -- bus load --------------------------------------------------------------------------------
