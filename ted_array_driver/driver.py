@@ -634,11 +634,19 @@ class ArrayDriver:
             self._excitation_step += 1
             if self._excitation_step >= program.steps:
                 self._excitation = None
-        # The hottest estimate decides about heating. The static one needs this cycle's
-        # reading; while the dynamic one bridges a missing reading, it stands alone.
-        static_or_held = np.where(np.isfinite(static_c), static_c, dynamic_c)
-        temps = (dynamic_c, static_or_held) if cfg.feedback != 'reference' else (
-            dynamic_c, static_or_held, feedback_c)
+        # The temperatures that decide about heating: the dynamic estimate, and the feedback
+        # in use if it is another (the hottest wins). Not the static estimate in dynamic mode:
+        # in a heating transient it reads 20-50 degC above the wire (the seed's reason for
+        # eq. 23) and would stop heating far below the limit.
+        if cfg.feedback == 'static':
+            # The static estimate needs this cycle's reading; a bridged gap has only the
+            # dynamic one.
+            guard = np.where(np.isfinite(static_c), static_c, dynamic_c)
+            temps: tuple[FloatArray, ...] = (dynamic_c, guard)
+        elif cfg.feedback == 'reference':
+            temps = (dynamic_c, feedback_c)
+        else:
+            temps = (dynamic_c,)
         # Heating on a held estimate: no more than the last valid cycle commanded, and only
         # while the gap is at most HELD_HEATING_STEPS readings long (class docstring).
         held = estimate.status == SegmentStatus.HELD
@@ -653,7 +661,8 @@ class ArrayDriver:
         fault[refused] |= np.uint8(SegmentFault.OVER_TEMPERATURE)
         commands = self.codec.encode_duty_commands(duty)
         phase = plan.phase.copy()
-        phase[fault != 0] = Phase.FAULT
+        # Heating refused at the limit is the limit working, not a fault of the segment.
+        phase[(fault & ~np.uint8(SegmentFault.OVER_TEMPERATURE)) != 0] = Phase.FAULT
         state = CycleState(
             cycle=self._cycle, time_s=time_s, enabled=self.enabled, feedback=cfg.feedback,
             rate_hz=cfg.estimation_rate_hz, heat_exchanger_c=hx_c, temperature_c=dynamic_c,

@@ -3,8 +3,9 @@
 Whatever the goal, the feedback mode, the controller or a parameter change asked for, the
 duty that leaves the driver satisfies, per segment:
 
-* no heating (duty > 0) where any temperature we have (dynamic estimate, static estimate,
-  reference) is at or above ``max_temp_c``, or unknown;
+* no heating (duty > 0) where any of the temperatures the driver acts on (the dynamic
+  estimate, and the feedback in use: static estimate or reference) is at or above
+  ``max_temp_c``, or unknown;
 * no cooling (duty < 0) where a temperature is at or below ``min_temp_c`` (condensation);
 * zero where the segment is invalid (no valid estimate, channel fault), its board is stale or
   faulted, or outputs are disabled;
