@@ -114,12 +114,14 @@ def test_a_broken_channel_is_flagged_turned_off_and_its_goal_unreachable(hand, f
     assert all(b == ArrayState.BOARD_OK for b in state.board_status)
 
 
+# The documented bounds (README, "Faults and safety"); measured 0.60-0.72 degC in each case
+# against 0.62 without faults, 8 s of goals on every tendon, seed 1 and its calibration.
 @pytest.mark.parametrize('sim_params, rms_bound_c', [
-    ({'drop_probability': 0.01}, 1.5),
-    ({'drop_probability': 0.10}, 2.0),
-    ({'duplicate_probability': 0.05}, 1.5),
-    ({'reorder_probability': 0.05}, 1.5),
-    ({'latency_s': 0.015}, 1.5),
+    ({'drop_probability': 0.01}, 1.0),
+    ({'drop_probability': 0.10}, 1.2),
+    ({'duplicate_probability': 0.05}, 1.0),
+    ({'reorder_probability': 0.05}, 1.0),
+    ({'latency_s': 0.015}, 1.0),
 ])
 def test_a_lossy_link_keeps_estimates_within_bounds_and_counts_gaps(sim_params,
                                                                   rms_bound_c) -> None:
