@@ -820,6 +820,11 @@ def interpolate_reference(stamp_ns: IntArray, reference: ReferenceSeries,
             nearest_ns.astype(np.float64) * 1e-9)
 
 
+#: A cycle counter that goes back by more than this between readings received one after the
+#: other is a restarted driver, not two readings received out of order.
+RESTART_CYCLES = 50
+
+
 def align(readings: ReadingsSeries, reference: ReferenceSeries,
           tolerance_s: float = DEFAULT_TOLERANCE_MS * 1e-3) -> tuple[Recording, AlignmentStats]:
     """Build the identification input from the readings and the reference.
@@ -839,8 +844,10 @@ def align(readings: ReadingsSeries, reference: ReferenceSeries,
     tolerance_ns = int(round(tolerance_s * 1e9))
     if readings.count == 0 or reference.count == 0:
         raise CalibrationError('no readings or no reference messages to align')
+    # The driver's cycle counter orders the readings (stamps can tie or jitter by a cycle);
+    # a counter that goes back in the order the bag received them is a restarted driver.
     by_stamp = np.argsort(r_ns, kind='stable')
-    backwards = np.flatnonzero(np.diff(readings.cycle[by_stamp]) < 0)
+    backwards = np.flatnonzero(np.diff(readings.cycle[by_stamp]) < -RESTART_CYCLES)
     if backwards.size:
         i = by_stamp[backwards[0] + 1]
         raise CalibrationError(

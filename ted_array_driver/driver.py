@@ -580,8 +580,11 @@ class ArrayDriver:
 
     def _run_cycle(self, readings: Readings) -> CycleResult:
         cfg = self.config
-        time_s, seebeck, joule, valid = (readings.time_s, readings.seebeck_v,
-                                         readings.joule_a2, readings.valid)
+        seebeck, joule, valid = readings.seebeck_v, readings.joule_a2, readings.valid
+        # Cycle times never go back (an idle cycle of a silent bus is stamped at the poll,
+        # which may be later than the last report of the next real cycle): consumers order
+        # cycles by them.
+        time_s = max(readings.time_s, self._last_cycle_s)
         self._last_cycle_s = time_s
         self._cycle += 1
         self.counters.cycles += 1

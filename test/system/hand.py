@@ -214,8 +214,8 @@ def estimate_error_c(hand: SystemHand, since: float) -> tuple[float, float]:
     for state in states:
         t = stamp(state)
         k = int(np.clip(np.searchsorted(tt, t), 1, len(tt) - 1))
-        if not tt[k - 1] <= t <= tt[k]:
-            continue
+        if not tt[k - 1] <= t <= tt[k] or tt[k] - tt[k - 1] > 0.05:
+            continue      # outside the truth, or across a gap in it
         w = (t - tt[k - 1]) / max(tt[k] - tt[k - 1], 1e-9)
         errors.append(segment_temps(state) - ((1 - w) * truth[k - 1] + w * truth[k]))
     if not errors:
