@@ -131,7 +131,9 @@ class SimNode(Node):
                 elif ahead < -1.0:
                     wall0 += -ahead - period      # far behind (e.g. suspended): do not sprint
         except Exception as exc:  # noqa: BLE001 - a dead sim thread must be visible
-            if not self._stop.is_set():
+            # On SIGINT/SIGTERM rclpy shuts the context down before shutdown() stops this
+            # thread, so a publish can fail in between: that is the shutdown, not an error.
+            if not self._stop.is_set() and self.context.ok():
                 self.get_logger().error(f'simulation stopped: {exc!r}')
                 raise
 
