@@ -35,6 +35,11 @@ DUTY_FACTOR = 1.0 / 127.0
 SEEBECK_FACTOR = 0.0001
 CURRENT_FACTOR = 0.002
 TEMP_FACTOR = 0.01
+#: Host-silence watchdog (protocol.WATCHDOG_S) and command timeout (COMMAND_TIMEOUT_S), ms.
+WATCHDOG_MS = 80
+COMMAND_TIMEOUT_MS = 250
+#: Channel over-current trip (protocol.OVERCURRENT_TRIP_A), A.
+OVERCURRENT_A = 7.5
 
 
 @dataclass(frozen=True)
@@ -113,17 +118,18 @@ def status_signals(base: int = 0) -> tuple[Signal, ...]:
         _flag('AdcSaturated', b + 8, 'A channel had a terminal near an ADC rail during an '
               'undriven sample of this window (H-bridge leakage, seed sec. 2.1); its '
               'Seebeck value is from the valid samples only. Set iff SaturatedMask != 0.'),
-        _flag('OverCurrent', b + 9, 'A channel tripped its over-current limit (5 A): its '
-              'output is off until ClearFaults. Latched. Set iff OverCurrentMask != 0.'),
+        _flag('OverCurrent', b + 9, f'A channel tripped its over-current limit '
+              f'({OVERCURRENT_A:g} A): its output is off until ClearFaults. Latched. '
+              'Set iff OverCurrentMask != 0.'),
         _flag('OpenTed', b + 10, 'A channel was driven without current flowing (open TED '
               'or wiring): its output is off until ClearFaults. Latched. '
               'Set iff OpenMask != 0.'),
-        _flag('WatchdogTripped', b + 11, 'No valid host frame for 100 ms: every output '
+        _flag('WatchdogTripped', b + 11, f'No valid host frame for {WATCHDOG_MS} ms: every output '
               'off. Latched until BOARD_CONTROL ClearFaults.'),
         _flag('Disabled', b + 12, 'Outputs disabled: by BOARD_CONTROL Enable=0, by '
               'HOST_HEARTBEAT OutputsEnabled=0, or at power-on until enabled.'),
-        _flag('CommandTimeout', b + 13, 'No DUTY_CMD for 100 ms: duty held at zero. Clears '
-              'on the next valid command.'),
+        _flag('CommandTimeout', b + 13, f'No DUTY_CMD for {COMMAND_TIMEOUT_MS} ms: duty held at '
+              'zero. Clears on the next valid command.'),
         _flag('CommandRejected', b + 14, 'An invalid host frame addressed to this board was '
               'received since the last report (and ignored).'),
         _flag('ThermocoupleFault', b + 15, 'The heat-exchanger thermocouple is open or out '
@@ -172,8 +178,8 @@ def frames() -> list[Frame]:
     out = [Frame(
         'HOST_HEARTBEAT', HEARTBEAT_ID, 2, 'HOST', boards, 20, False,
         'Host heartbeat to every board, both profiles, classic frame. Any valid host frame '
-        'feeds the 100 ms host-silence watchdog of the boards. OutputsEnabled=0 zeroes the '
-        'outputs of every board at once. Bits 9-15 reserved, 0.',
+        f'feeds the {WATCHDOG_MS} ms host-silence watchdog of the boards. OutputsEnabled=0 '
+        'zeroes the outputs of every board at once. Bits 9-15 reserved, 0.',
         (Signal('Counter', 0, 8, maximum=255, comment='Heartbeat index mod 256.'),
          _flag('OutputsEnabled', 8, '1 = boards may drive; 0 = every board zeroes its '
                'outputs at once and reports Disabled.')))]

@@ -34,7 +34,7 @@ from ted_array_driver.estimation import (
 from ted_array_driver.excitation import ExcitationProgram
 from ted_array_driver.geometry import SAMPLE_RATE_HZ, SEGMENTS_PER_AXIS, ArrayShape
 from ted_array_driver.protocol import (
-    WATCHDOG_S,
+    COMMAND_TIMEOUT_S,
     BoardFlag,
     BoardReport,
     BoardStatus,
@@ -561,14 +561,14 @@ class ArrayDriver:
         """Return P (A^2) and Q (W) for the estimator, the drive of lost DRIVE frames filled in.
 
         Where a reading's DRIVE frame (or the whole report) is lost, the board applied the
-        duty last commanded (it holds a command until the next one or its 100 ms command
+        duty last commanded (it holds a command until the next one or its COMMAND_TIMEOUT_S
         timeout; docs/protocol.md): P and Q are that duty's, at the TED's last measured
         drive current and with the reading's V_S, or else the last V_S the estimator used.
         """
         lost = np.isnan(readings.duty)
         if not lost.any():
             return readings.joule_a2, readings.peltier_w
-        sent = self._sent_duty if readings.time_s - self._sent_s <= WATCHDOG_S else 0.0
+        sent = self._sent_duty if readings.time_s - self._sent_s <= COMMAND_TIMEOUT_S else 0.0
         duty = np.where(lost, sent, readings.duty)
         current = np.where(lost, self._drive_current_a, readings.current_a)
         seebeck = np.where(np.isfinite(readings.seebeck_v), readings.seebeck_v,

@@ -64,13 +64,17 @@ DUTY_PER_RAW = 1.0 / 127.0
 SEEBECK_V_PER_RAW = 0.0001
 CURRENT_A_PER_RAW = 0.002
 TEMP_C_PER_RAW = 0.01
-#: Largest ReportDivider: 20 samples = 100 ms, the watchdog time.
+#: Largest ReportDivider: 20 samples = 100 ms (10 Hz reports and commands).
 MAX_REPORT_DIVIDER = 20
 
 # Board-side behaviour (docs/protocol.md, "Watchdogs, enables and board-side limits"): the
 # firmware and the simulator's board emulation implement these; the codec does not use them.
-#: Host-silence watchdog and command timeout, s.
-WATCHDOG_S = 0.1
+#: Host-silence watchdog, s: 80 ms (four missed 20 ms heartbeats), so that a board checking
+#: it once a PWM period (5 ms) has its outputs off within 100 ms of the host's death,
+#: whatever the phase of the host's last frame.
+WATCHDOG_S = 0.08
+#: Lifetime of a DUTY_CMD, s: 2.5 x the longest command period (100 ms at 10 Hz).
+COMMAND_TIMEOUT_S = 0.25
 #: Hardware duty clamp of the boards (leaves >= 0.5 ms undriven for settling and sampling).
 BOARD_MAX_DUTY = 0.9
 #: Over-current trip of a channel, A (latched).
@@ -129,11 +133,11 @@ class BoardFlag(IntFlag):
     OVER_CURRENT = 0x02
     #: A channel was driven without current (latched until ClearFaults).
     OPEN_TED = 0x04
-    #: No valid host frame for 100 ms: outputs off (latched until ClearFaults).
+    #: No valid host frame for WATCHDOG_S: outputs off (latched until ClearFaults).
     WATCHDOG_TRIPPED = 0x08
     #: Outputs disabled (Enable=0, OutputsEnabled=0, or power-on).
     DISABLED = 0x10
-    #: No DUTY_CMD for 100 ms: duty held at zero (clears on the next command).
+    #: No DUTY_CMD for COMMAND_TIMEOUT_S: duty held at zero (clears on the next command).
     COMMAND_TIMEOUT = 0x20
     #: An invalid host frame was received since the last report.
     COMMAND_REJECTED = 0x40

@@ -10,8 +10,8 @@ What a board does, as docs/protocol.md specifies it, on top of the plant's physi
   voltage of the valid samples, RMS current over the driven time and mean applied duty (so
   that P = i^2 |duty| holds for the window), status flags and per-TED fault masks, and the
   heat-exchanger thermocouple (board 0);
-* it watches the host: no valid host frame for 100 ms trips the watchdog (outputs off,
-  latched until ClearFaults); no duty command for 100 ms zeroes the duty.
+* it watches the host: no valid host frame for 80 ms trips the watchdog (outputs off,
+  latched until ClearFaults); no duty command for 250 ms zeroes the duty.
 
 Fault injection (the sim's parameters and service): a board falls silent, a TED channel's
 ADC sticks or saturates at a rail (the seed's leakage problem, sec. 2.1), a TED opens, a
@@ -35,6 +35,7 @@ import numpy.typing as npt
 from ted_array_driver.geometry import DEFAULT_SHAPE, ArrayShape
 from ted_array_driver.protocol import (
     BOARD_MAX_DUTY,
+    COMMAND_TIMEOUT_S,
     MIN_CURRENT_PULSE_S,
     OPEN_TED_CURRENT_A,
     OPEN_TED_PERIODS,
@@ -92,7 +93,7 @@ class FirmwareParams:
 
     max_duty: float = BOARD_MAX_DUTY
     watchdog_s: float = WATCHDOG_S
-    command_timeout_s: float = WATCHDOG_S
+    command_timeout_s: float = COMMAND_TIMEOUT_S
     overcurrent_a: float = OVERCURRENT_TRIP_A
     open_current_a: float = OPEN_TED_CURRENT_A
     open_min_duty: float = MIN_CURRENT_PULSE_S / PWM_PERIOD_S

@@ -44,7 +44,7 @@ def test_a_killed_driver_leaves_every_output_off_within_100_ms_and_a_restart_res
     killed_at = hand.kill(hand.driver)
     time.sleep(0.5)
     off_at = applied_off_time(hand, killed_at - 0.05)
-    assert off_at is not None and off_at - killed_at <= 0.1 + 0.011   # + truth period
+    assert off_at is not None and off_at - killed_at <= 0.1
     flags = np.asarray(hand.truths_since(killed_at + 0.3)[-1].board_flags)
     assert np.all(flags & 0x08), 'every board reports WATCHDOG_TRIPPED'
     before_c = segment_temps(hand.truths_since(killed_at + 0.4)[-1])

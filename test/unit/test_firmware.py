@@ -12,6 +12,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ted_array_driver.protocol import (
+    COMMAND_TIMEOUT_S,
+    WATCHDOG_S,
     BoardControl,
     BoardFlag,
     Codec,
@@ -78,13 +80,18 @@ def test_host_silence_trips_the_watchdog_within_100_ms_and_it_stays_latched() ->
     fw = armed()
     feed(fw, 4)
     assert fw.applied_duty.any()
-    silent_from = fw.plant.time_s
+    last_frame = fw.plant.time_s - fw.plant.PWM_PERIOD_S     # fed at the last period's start
     off_at = None
     for _ in range(40):
+        start = fw.plant.time_s
         fw.step()
         if off_at is None and not fw.applied_duty.any():
-            off_at = fw.plant.time_s
-    assert off_at is not None and off_at - silent_from <= 0.1 + 0.005
+            off_at = start                                   # the first undriven period
+    # Checked once a PWM period: off within one period of the watchdog time after the last
+    # frame, so within 100 ms of the host's death (10 ms to spare) whenever it died.
+    assert off_at is not None
+    assert WATCHDOG_S - 1e-9 <= off_at - last_frame <= WATCHDOG_S + fw.plant.PWM_PERIOD_S
+    assert off_at - last_frame <= 0.09
     assert fw.watchdog_tripped.all()
     feed(fw, 8)                                     # commands again: still latched
     assert not fw.applied_duty.any()
@@ -98,7 +105,7 @@ def test_a_heartbeat_without_commands_zeroes_the_duty_but_does_not_trip() -> Non
     fw = armed()
     feed(fw, 4)
     reports = []
-    for _ in range(40):
+    for _ in range(int(COMMAND_TIMEOUT_S / fw.plant.PWM_PERIOD_S) + 4):
         fw.receive(HostHeartbeat(2, True), fw.plant.time_s)
         reports += fw.step()
     assert not fw.applied_duty.any() and not fw.watchdog_tripped.any()

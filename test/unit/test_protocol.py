@@ -21,6 +21,9 @@ from numpy.testing import assert_allclose
 from ted_array_driver import protocol
 from ted_array_driver.errors import ProtocolError
 from ted_array_driver.protocol import (
+    COMMAND_TIMEOUT_S,
+    OVERCURRENT_TRIP_A,
+    WATCHDOG_S,
     BoardControl,
     BoardFlag,
     BoardReport,
@@ -352,6 +355,13 @@ def _load_generator():  # noqa: ANN202 - a module loaded from a script path
 
 def test_the_committed_dbc_equals_the_generator_output() -> None:
     assert DBC_PATH.read_text() == _load_generator().render()
+
+
+def test_the_dbc_comments_state_the_protocol_limits() -> None:
+    gen = _load_generator()
+    assert gen.WATCHDOG_MS == round(1e3 * WATCHDOG_S)
+    assert gen.COMMAND_TIMEOUT_MS == round(1e3 * COMMAND_TIMEOUT_S)
+    assert gen.OVERCURRENT_A == OVERCURRENT_TRIP_A
 
 
 def test_the_dbc_defines_every_frame_of_both_profiles_and_nothing_else() -> None:
