@@ -112,6 +112,21 @@ def test_a_heartbeat_without_commands_zeroes_the_duty_but_does_not_trip() -> Non
     assert reports[-1].status.flags & BoardFlag.COMMAND_TIMEOUT
 
 
+def test_commands_at_the_slowest_rate_10_hz_hold_the_duty_between_them() -> None:
+    fw = armed()
+    applied = []
+    for k in range(200):                               # 1 s: heartbeats at 50 Hz, commands 10 Hz
+        t = fw.plant.time_s
+        if k % 4 == 0:
+            fw.receive(HostHeartbeat(k // 4 % 256, True), t)
+        if k % 20 == 0:
+            for a in range(12):
+                fw.receive(DutyCommand(a, DUTY), t)
+        fw.step()
+        applied.append(fw.applied_duty[0, 0])
+    assert min(applied[1:]) > 0.0 and not fw.watchdog_tripped.any()
+
+
 def test_outputs_enabled_false_in_the_heartbeat_stops_every_board_at_once() -> None:
     fw = armed()
     feed(fw, 4)
