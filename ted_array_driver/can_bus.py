@@ -11,9 +11,13 @@ from typing import Any
 
 import can
 
-#: Receive buffer asked for on udp_multicast sockets: a whole cycle's burst of frames from
-#: twelve boards must fit, or the kernel drops what the reader has not taken yet.
-UDP_RECEIVE_BUFFER_BYTES = 4 * 1024 * 1024
+#: Receive buffer asked for on udp_multicast sockets. The kernel doubles it, and 1 MB holds
+#: about 1,250 datagrams (measured): ~290 ms of the bus's own traffic, so a reader
+#: descheduled for a while loses nothing, and ~30 ms of a 10x flood, so a reader that cannot
+#: keep up (a flood, a starved CPU) loses old frames instead of acting on a backlog: with
+#: the 8 MB used before, the driver under a 10x flood controlled on readings ~200 ms old
+#: (test/system/test_flood.py).
+UDP_RECEIVE_BUFFER_BYTES = 512 * 1024
 
 
 def open_bus(interface: str, channel: str, fd: bool = False, bitrate: int | None = None,
