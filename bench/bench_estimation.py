@@ -8,11 +8,7 @@ segments) on every one of the 12 tendons every 8 s,
 1. 64 s with the driver defaults (standby strategy, hot setpoint 90 degC: transitions through
    the loop, idle holds at 55-63 degC, cold flips down to ~35 degC), goals seed 1; then
 2. 64 s with the naive strategy and hot setpoint 105 degC, goals seed 2: full swings between
-   ~31 and ~100 degC. For this part ``max_temp_c`` is raised from 110 to 125 degC: at the
-   default the safety gate, which takes the hotter of the dynamic and the static estimate,
-   refuses heating whenever the static estimate's transient excess (20-50 degC above the
-   truth at full duty) crosses 110, and the segments chatter between heating and refused
-   (13% of the samples faulted) before the wire gets near 100 degC.
+   ~31 and ~100 degC.
 
 Errors are taken over the samples with a valid reading and a truth within 40..100 degC,
 after the first 2 s (``experiments.estimate_errors``). Figures:
@@ -64,7 +60,7 @@ def goal_run() -> tuple[Trace, DriverConfig]:
     loop = Loopback(default_driver_config(), shipped_params(), seed=SIM_SEED)
     loop.keep_states = False
     first = cycle_goals(loop, PART_S, period_s=8.0, seed=1)
-    loop.reconfigure(strategy='naive', hot_setpoint_c=105.0, max_temp_c=125.0)
+    loop.reconfigure(strategy='naive', hot_setpoint_c=105.0)
     second = cycle_goals(loop, PART_S, period_s=8.0, seed=2)
     return _concat(first, second), loop.config
 
