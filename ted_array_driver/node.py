@@ -56,6 +56,9 @@ from ted_array_driver.ros_run import run
 
 #: Consecutive send failures after which the bus is closed and opened again.
 REOPEN_AFTER_FAILURES = 20
+#: While the failures last (bus-off), reopens back off: from this, doubling, to the next, s.
+REOPEN_BACKOFF_MIN_S = 0.2
+REOPEN_BACKOFF_MAX_S = 3.2
 #: A set_tendons goal is aborted when its axes stay faulted (stale, unreachable) this long, s.
 ABORT_AFTER_S = 0.5
 #: Cycle latencies kept for the statistics in /diagnostics.
@@ -137,6 +140,8 @@ class DriverNode(Node):
         self._send_log = _Throttle(FAILURE_LOG_INTERVAL_S)
         self._receive_log = _Throttle(FAILURE_LOG_INTERVAL_S)
         self._consecutive_failures = 0
+        self._reopen_backoff_s = 0.0     # 0 until a reopen; reset by a successful send
+        self._next_reopen_s = 0.0
         self._latencies_ms: collections.deque[float] = collections.deque(maxlen=LATENCY_WINDOW)
         self._cycle_waiters: list[Future] = []
         self._goal_owner: dict[int, ServerGoalHandle] = {}
@@ -229,9 +234,15 @@ class DriverNode(Node):
         next_tick = time.monotonic()
         while not self._stop.is_set():
             bus = self.bus
-            if bus is None or self._consecutive_failures >= REOPEN_AFTER_FAILURES:
+            if bus is None or (self._consecutive_failures >= REOPEN_AFTER_FAILURES
+                               and time.monotonic() >= self._next_reopen_s):
                 self._consecutive_failures = 0
                 self._reopen_bus()
+                # Each reopen drops the reports being assembled: while the bus keeps failing
+                # (bus-off without recovery), reopen less and less often.
+                self._reopen_backoff_s = min(max(2.0 * self._reopen_backoff_s,
+                                                 REOPEN_BACKOFF_MIN_S), REOPEN_BACKOFF_MAX_S)
+                self._next_reopen_s = time.monotonic() + self._reopen_backoff_s
                 if self.bus is None:
                     self._stop.wait(0.5)
                 continue
@@ -306,13 +317,12 @@ class DriverNode(Node):
                     if self._send_log(time.monotonic()):
                         self.get_logger().warn(f'CAN send failed: {exc}'
                                                f'{self._send_log.take_suppressed()}')
+        # The control thread reopens the bus when the failures add up (see _control_loop).
         if failed:
             self._consecutive_failures += 1
-            if self._consecutive_failures >= REOPEN_AFTER_FAILURES:
-                self._consecutive_failures = 0
-                self._reopen_bus()
         else:
             self._consecutive_failures = 0
+            self._reopen_backoff_s = 0.0
 
     # -- publishing -------------------------------------------------------------------------------
 

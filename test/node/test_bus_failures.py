@@ -32,8 +32,9 @@ CYCLE_HZ = 50.0
 #: Share of the due cycles that may be missing in a window (start/end alignment, one late
 #: report now and then on a 2-core machine shared with the sim).
 MISSED_BUDGET = 0.1
-#: While bus-off lasts the bus is reopened every REOPEN_AFTER_FAILURES failed batches
-#: (~0.2 s) and each reopen drops the reports being assembled: a cycle or two each.
+#: While bus-off lasts the bus is reopened after REOPEN_AFTER_FAILURES failed batches, then
+#: again and again, backing off from 0.2 s to 3.2 s, and each reopen drops the reports being
+#: assembled: a few cycles each.
 BUS_OFF_MISSED_BUDGET = 0.25
 
 
@@ -146,6 +147,11 @@ def test_bus_off_reopens_the_bus_keeps_publishing_and_control_recovers_after_it(
         b == ArrayState.BOARD_FAULT for b in s.board_status), 5.0)
     assert not any(state.duty)
     assert not watched.hand.sim.sim.firmware.applied_duty.any()
+    # Bus-off lasting seconds: the reopens have backed off (0.2, 0.4, 0.8, 1.6 s apart...);
+    # without the back-off there would be about ten in this window.
+    reopens = watched.driver.reopens
+    time.sleep(1.5)
+    assert watched.driver.reopens - reopens <= 2
 
     faults.clear()
     reopens = watched.driver.reopens

@@ -42,7 +42,14 @@ def cycle_goals_rms(hand: SystemHand, seconds: float, seed: int) -> tuple[float,
 
 def run_excitation(hand: SystemHand, plateau_s: float) -> RunExcitation.Result:
     client = ActionClient(hand.node, RunExcitation, 'run_excitation')
-    assert client.wait_for_server(timeout_sec=10.0)
+    # Discovery of an action server (three services, two topics) can take a while on a
+    # loaded 2-core machine.
+    if not client.wait_for_server(timeout_sec=30.0):
+        driver = hand.driver
+        alive = driver is not None and driver.alive()
+        output = driver.output()[1][-2000:] if driver is not None else ''
+        raise AssertionError(f'no run_excitation server after 30 s (driver alive: {alive})'
+                             f'\n{output}')
     future = client.send_goal_async(RunExcitation.Goal(plateau_s=plateau_s, levels=0, seed=3))
     while not future.done():
         time.sleep(0.05)
