@@ -54,9 +54,6 @@ from ted_array_driver.geometry import SEGMENTS_PER_AXIS, ArrayShape
 from ted_array_driver.ros_params import declare_from_specs
 from ted_array_driver.ros_run import run
 
-#: A frame's receive timestamp further back than this is not trusted for the stamps, s
-#: (an interface that does not set it, or a clock that jumped).
-MAX_RECEIVE_WAIT_S = 1.0
 #: Consecutive send failures after which the bus is closed and opened again.
 REOPEN_AFTER_FAILURES = 20
 #: While the failures last (bus-off), reopens back off: from this, doubling, to the next, s.
@@ -285,21 +282,13 @@ class DriverNode(Node):
                     results = core.poll(now)
                 else:
                     results = []
-            if results:
-                # Stamps follow the cycles' own times: the offset from the monotonic clock (the
-                # core's) to the wall clock (ROS time), read here back to back, less the time
-                # the frame that closed the cycle waited in the socket (its receive timestamp,
-                # the kernel's on socketcan and udp_multicast), so that a reader running
-                # behind does not stamp old readings as new ones.
-                offset_ns = time.time_ns() - time.monotonic_ns()
-                if msg is not None:
-                    waited_s = offset_ns * 1e-9 + now - msg.timestamp
-                    if 0.0 < waited_s < MAX_RECEIVE_WAIT_S:
-                        offset_ns -= int(waited_s * 1e9)
             for result in results:
                 self._send(result.commands)
                 self._latencies_ms.append(1e3 * (time.monotonic() - now))
-                self._outbox.append((result.state, offset_ns))
+                # With the offset from the monotonic clock (the core's) to the wall clock (ROS
+                # time), read here back to back: stamps then follow the cycles' own times.
+                self._outbox.append(
+                    (result.state, time.time_ns() - time.monotonic_ns()))
             if results:
                 self._publish_wake.trigger()
             self._send(frames)
@@ -339,9 +328,8 @@ class DriverNode(Node):
 
     def _publish(self, s: CycleState, wall_offset_ns: int) -> None:
         # Stamp: when the cycle's readings were in (the control thread's monotonic clock,
-        # mapped to the wall clock, less the closing frame's wait in the socket), not when the
-        # executor got round to publishing them, so that readings line up with other
-        # recordings (the reference thermocouples).
+        # mapped to the wall clock), not when the executor got round to publishing them, so
+        # that readings line up with other recordings (the reference thermocouples).
         stamp_ns = int(s.time_s * 1e9) + wall_offset_ns
         stamp = Time(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000)
         frame_id = self.config.frame_id

@@ -76,7 +76,6 @@ class BusFaults:
         self._recv_every = 0                      # fail every n-th receive call
         self._recv_calls = 0
         self.broken_generation = -1               # this bus generation fails every recv
-        self.received_age_s = 0.0                 # frames look as if they waited this long
         self.sends = 0
         self.failed_sends = 0
         self.failed_recvs = 0
@@ -156,10 +155,7 @@ class FaultyBus(can.BusABC):
         exc = self._faults.on_recv(self._generation)
         if exc is not None:
             raise exc
-        msg = self._inner.recv(timeout)
-        if msg is not None:
-            msg.timestamp -= self._faults.received_age_s
-        return msg, True
+        return self._inner.recv(timeout), True
 
     def shutdown(self) -> None:
         with self._faults._lock:

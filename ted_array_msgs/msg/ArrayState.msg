@@ -25,7 +25,7 @@ uint8 SEGMENT_FAULT_OVER_TEMPERATURE = 32 # estimate at or above the temperature
 uint8 SEGMENT_FAULT_STALE = 64            # the board of this axis is stale
 uint8 SEGMENT_FAULT_STUCK = 128           # the Seebeck reading repeats bit for bit (stuck ADC)
 
-# Stamp: time of the board readings this cycle acted on (as in BoardReadings).
+# Stamp: time of the board readings this cycle acted on.
 std_msgs/Header header
 
 uint16 axes

@@ -2,8 +2,7 @@
 # decimated them: what offline calibration (the `calibrate` tool) fits the models to.
 # Per-segment arrays are flat, row-major: index = axis * segments_per_axis + segment.
 
-# Stamp: the time the readings of this cycle were complete: when the frame that completed
-# them reached the host (its receive timestamp), not when the driver got round to it.
+# Stamp: the time the readings of this cycle were complete.
 std_msgs/Header header
 
 uint16 axes

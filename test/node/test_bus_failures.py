@@ -203,21 +203,3 @@ def test_undecodable_datagrams_among_good_frames_do_not_slow_the_control_cycle(
     assert values['bus_reopens'] == '0'
     assert all(b == ArrayState.BOARD_OK for b in watched.hand.states[-1].board_status)
     watched.hand.wait_for(lambda s: s.hot_segments[5] == 3, 30.0)
-
-
-def test_states_are_stamped_when_their_frames_arrived_not_when_they_were_read(
-        watched: Watched, faults: BusFaults) -> None:
-    # As if every frame had waited 300 ms in the socket (a reader running behind): the
-    # receive timestamps say so, and the stamps follow them.
-    def lag_s(count: int = 25) -> float:
-        start = len(watched.hand.states)
-        watched.hand.wait_for(lambda s: len(watched.hand.states) >= start + count, 10.0)
-        now = time.time()
-        stamps = [s.header.stamp.sec + 1e-9 * s.header.stamp.nanosec
-                  for s in watched.hand.states[-count:]]
-        return now - max(stamps)
-
-    assert lag_s() < 0.15
-    faults.received_age_s = 0.3
-    time.sleep(0.2)
-    assert 0.3 <= lag_s() < 0.45
