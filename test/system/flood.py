@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 from hand import SystemHand, estimate_error_c
+from helpers.can_flood import FILTERED_SOURCE
 from measure import (
     CHANNEL_FAULTS,
     CpuMeter,
@@ -48,8 +49,6 @@ from support import REPO, Proc, wait_for
 from ted_array_msgs.msg import ArrayState
 
 HELPER = REPO / 'test' / 'system' / 'helpers' / 'can_flood.py'
-#: can_flood.py's source address of the frames no board's acceptance filter passes.
-FILTERED_SOURCE = '127.0.0.2'
 #: The flood starts this long before the window, so that the window is all flood.
 SETTLE_S = 1.0
 
