@@ -144,6 +144,8 @@ def run_soak(duration_s: float, bag: Path, warmup_s: float = WARMUP_S) -> SoakRe
         started = time.time()
         first_recorded = hand.last_state().cycle
         goals = GoalCycler(hand).start()
+        # /diagnostics comes once a second: the first may not be in yet.
+        assert wait_for(lambda: 'late_cycles' in hand.diagnostic_values('CAN bus'), 10.0)
         diag0 = hand.diagnostic_values('CAN bus')
         pid = hand.driver.popen.pid
         time.sleep(warmup_s)
