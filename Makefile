@@ -42,7 +42,7 @@ bench: setup
 	$(RUN) scripts/in_netns.sh python -m bench
 
 demo: setup
-	$(RUN) scripts/in_netns.sh python -m ted_array_driver.demo $(DEMO_ARGS)
+	$(RUN) scripts/in_netns.sh python -m ted_array_driver.tools.demo $(DEMO_ARGS)
 
 clean:
 	rm -rf build install log $(VENV) bench/results.json

@@ -2,14 +2,15 @@
 
 from glob import glob
 
-from setuptools import setup
+from setuptools import find_packages, setup
 
 PACKAGE = 'ted_array_driver'
 
 setup(
     name=PACKAGE,
     version='0.1.0',
-    packages=['ted_array_driver', 'ted_array_sim'],
+    packages=find_packages(include=['ted_array_driver', 'ted_array_driver.*', 'ted_array_sim',
+                                    'ted_array_sim.*']),
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
@@ -24,10 +25,10 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'driver = ted_array_driver.node:main',
+            'driver = ted_array_driver.ros.driver_node:main',
             'sim = ted_array_sim.node:main',
-            'record = ted_array_driver.record:main',
-            'calibrate = ted_array_driver.calibrate:main',
+            'record = ted_array_driver.tools.record:main',
+            'calibrate = ted_array_driver.tools.calibrate:main',
         ],
     },
 )

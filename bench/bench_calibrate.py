@@ -1,11 +1,12 @@
 """Wall time of ``calibrate`` per minute of recorded data.
 
 A loopback excitation of the standard calibration program (``ExcitationParams()``, about 4.6
-simulated minutes: the driver core against the simulator, ted_array_sim.experiments) is
-written into an mcap bag as the driver and the sim node publish it: ``readings``
+simulated minutes: the driver core against the simulator,
+ted_array_sim.experiments.calibration_loop) is written into an mcap bag as the driver and
+the sim node publish it: ``readings``
 (BoardReadings, stamped with the cycle times) and ``reference_temperature`` (the plant's SMA
 temperature plus the thermocouples' 0.05 degC noise, stamped 3 ms later, so that the
-alignment interpolates). Then ``python -m ted_array_driver.calibrate BAG -o FILE`` runs
+alignment interpolates). Then ``python -m ted_array_driver.tools.calibrate BAG -o FILE`` runs
 ``RUNS`` times as a separate process: the whole wait of a user (start-up and imports,
 reading, alignment, identification, the atomic write), first without the report, then with
 ``--report``. Figures:
@@ -40,8 +41,8 @@ def write_excitation_bag(path: Path, storage: str = 'mcap', seed: int = 0) -> fl
     """Run the standard excitation in the loopback and write it as a bag; return seconds."""
     from rosbags.rosbag2 import StoragePlugin, Writer
 
-    from ted_array_driver.bag import make_typestore
-    from ted_array_sim.experiments import REFERENCE_NOISE_C, excite
+    from ted_array_driver.io.bags import make_typestore
+    from ted_array_sim.experiments.calibration_loop import REFERENCE_NOISE_C, excite
     from ted_array_sim.loopback import Loopback
 
     loop = Loopback()
@@ -88,7 +89,7 @@ def write_excitation_bag(path: Path, storage: str = 'mcap', seed: int = 0) -> fl
 def time_calibrate(bag: Path, output: Path, *extra: str) -> float:
     """Return the wall seconds of one ``calibrate`` process (it must succeed)."""
     started = time.perf_counter()
-    done = subprocess.run([sys.executable, '-m', 'ted_array_driver.calibrate', str(bag),
+    done = subprocess.run([sys.executable, '-m', 'ted_array_driver.tools.calibrate', str(bag),
                            '-o', str(output), '--no-progress', *extra],
                           capture_output=True, text=True, timeout=600)
     elapsed = time.perf_counter() - started

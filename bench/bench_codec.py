@@ -17,7 +17,7 @@ import statistics
 import time
 from collections.abc import Callable
 
-from ted_array_driver.protocol import (
+from ted_array_driver.core.protocol import (
     BoardReport,
     BoardStatus,
     Codec,

@@ -1,6 +1,6 @@
 """Segmented control and temperature tracking on the simulated hand (seed 1, its calibration).
 
-The experiments of ted_array_sim/control_experiments.py (definitions in its docstring),
+The experiments of ted_array_sim/experiments/control.py (definitions in its docstring),
 driver defaults everywhere but what each row changes, judged on the simulator's truth:
 
 - flips: the hand idle (every goal 0) for 10 s, then every tendon in turn, 0 to 11, stepped
@@ -29,7 +29,7 @@ import sys
 
 import numpy as np
 
-from ted_array_sim.control_experiments import (
+from ted_array_sim.experiments.control import (
     DEFAULT_KI_PER_C_S,
     compare_strategies,
     fig10,

@@ -2,8 +2,8 @@
 
 The run (the simulated hand with seed 1, the driver calibrated with the shipped
 config/calibration/sim_seed1.yaml, dynamic feedback, everything else the driver's default
-unless said): ``ted_array_sim.experiments.cycle_goals`` with a random goal (0..8 hot
-segments) on every one of the 12 tendons every 8 s,
+unless said): ``ted_array_sim.experiments.calibration_loop.cycle_goals`` with a random goal
+(0..8 hot segments) on every one of the 12 tendons every 8 s,
 
 1. 64 s with the driver defaults (standby strategy, hot setpoint 90 degC: transitions through
    the loop, idle holds at 55-63 degC, cold flips down to ~35 degC), goals seed 1; then
@@ -39,11 +39,22 @@ import sys
 
 import numpy as np
 
-from ted_array_driver.config import DriverConfig
-from ted_array_driver.estimation import EstimatorParams, seed_params, simulate, static_estimate
-from ted_array_driver.geometry import ArrayShape
-from ted_array_sim.control_experiments import SIM_SEED, phase_agreement, shipped_params
-from ted_array_sim.experiments import Trace, calibrate, cycle_goals, estimate_errors, excite
+from ted_array_driver.core.config import DriverConfig
+from ted_array_driver.core.estimation import (
+    EstimatorParams,
+    seed_params,
+    simulate,
+    static_estimate,
+)
+from ted_array_driver.core.geometry import ArrayShape
+from ted_array_sim.experiments.calibration_loop import (
+    Trace,
+    calibrate,
+    cycle_goals,
+    estimate_errors,
+    excite,
+)
+from ted_array_sim.experiments.control import SIM_SEED, phase_agreement, shipped_params
 from ted_array_sim.loopback import Loopback, default_driver_config
 
 RANGE_C = (40.0, 100.0)

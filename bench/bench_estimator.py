@@ -19,7 +19,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ted_array_driver.estimation import (
+from ted_array_driver.core.estimation import (
     Decimator,
     DynamicEstimator,
     EstimatorParams,
@@ -29,8 +29,8 @@ from ted_array_driver.estimation import (
     initial_state,
     simulate,
 )
-from ted_array_driver.geometry import DEFAULT_SHAPE
-from ted_array_driver.identification import IdentificationOptions, Recording, identify
+from ted_array_driver.core.geometry import DEFAULT_SHAPE
+from ted_array_driver.core.identification import IdentificationOptions, Recording, identify
 
 SHAPE = DEFAULT_SHAPE.shape
 

@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from ted_array_sim.plant import Plant
+from ted_array_sim.physics.plant import Plant
 
 BATCHES = 15
 STEPS = 400            # PWM periods per timed batch (2 simulated seconds)

@@ -3,7 +3,7 @@
 A publisher process publishes BoardReadings (~1.7 kB, the driver's ``readings``) and
 ArrayState (~2.6 kB, the driver's ``state``) at the same paced rate for a few seconds, with
 the driver's QoS (reliable, volatile, depth 10); ``record`` (as ``python -m
-ted_array_driver.record``) records both into an mcap bag; after the publisher's messages are
+ted_array_driver.tools.record``) records both into an mcap bag; after the publisher's messages are
 all acknowledged, SIGINT. Figures, per total rate tried (both topics together):
 
 - record_<rate>_published_per_s: the rate the publisher actually achieved,
@@ -81,7 +81,7 @@ def _env() -> dict[str, str]:
 
 def measure(total_rate: int, duration_s: float = DURATION_S) -> tuple[float, int, int]:
     """Return (published msgs/s, published, written) for one run at ``total_rate`` (0: flat)."""
-    from ted_array_driver.bag import read_messages
+    from ted_array_driver.io.bags import read_messages
 
     per_topic = total_rate / 2
     count = int(per_topic * duration_s) if total_rate else 6000
@@ -90,8 +90,9 @@ def measure(total_rate: int, duration_s: float = DURATION_S) -> tuple[float, int
     with tempfile.TemporaryDirectory() as tmp:
         bag = Path(tmp) / 'bag'
         recorder = subprocess.Popen(
-            [sys.executable, '-m', 'ted_array_driver.record', '-o', str(bag), '--timeout', '60',
-             *topics], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env())
+            [sys.executable, '-m', 'ted_array_driver.tools.record', '-o', str(bag),
+             '--timeout', '60', *topics],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env())
         publisher = subprocess.run(
             [sys.executable, __file__, '--publish', *topics, str(count), str(per_topic)],
             capture_output=True, text=True, env=_env(), timeout=300, check=True)

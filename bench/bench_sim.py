@@ -23,8 +23,8 @@ import time
 import numpy as np
 from can import Message
 
-from ted_array_driver.protocol import Codec, Profile
-from ted_array_sim.plant import Plant
+from ted_array_driver.core.protocol import Codec, Profile
+from ted_array_sim.physics.plant import Plant
 from ted_array_sim.simulation import Simulation
 
 RUNS = 9

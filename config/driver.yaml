@@ -1,7 +1,7 @@
 # Parameters of the driver node (`ros2 run ted_array_driver driver`).
 # These are the defaults the node declares; override with --ros-args -p name:=value or
 # --params-file. Descriptions and valid ranges: `ros2 param describe`, or
-# ted_array_driver/config.py (DRIVER_PARAMS), or the README's parameter table.
+# ted_array_driver/core/config.py (DRIVER_PARAMS), or the README's parameter table.
 /**:
   ros__parameters:
     # CAN bus (read-only: restart to change)

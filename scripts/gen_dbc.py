@@ -2,7 +2,7 @@
 """Generate config/ted_array.dbc, the CAN database of the TED array board protocol.
 
 The table below is written from the frame specification (docs/protocol.md), independently of
-ted_array_driver/protocol.py, so that the DBC is a real test oracle for the codec: the tests
+ted_array_driver/core/protocol.py, so that the DBC is a real test oracle for the codec: the tests
 encode and decode every message with cantools and with the codec and compare bit for bit.
 
     python scripts/gen_dbc.py            # rewrite config/ted_array.dbc

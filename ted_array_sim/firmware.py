@@ -32,8 +32,8 @@ from enum import IntEnum
 import numpy as np
 import numpy.typing as npt
 
-from ted_array_driver.geometry import DEFAULT_SHAPE, ArrayShape
-from ted_array_driver.protocol import (
+from ted_array_driver.core.geometry import DEFAULT_SHAPE, ArrayShape
+from ted_array_driver.core.protocol import (
     BOARD_MAX_DUTY,
     COMMAND_TIMEOUT_S,
     MIN_CURRENT_PULSE_S,
@@ -51,7 +51,7 @@ from ted_array_driver.protocol import (
     Profile,
     ReportBatch,
 )
-from ted_array_sim.plant import Plant, PwmPeriod
+from ted_array_sim.physics.plant import Plant, PwmPeriod
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]

@@ -11,11 +11,11 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from ted_array_driver.config import DriverConfig, load_parameter_file
-from ted_array_driver.driver import HEARTBEAT_INTERVAL_S, ArrayDriver, CycleState
-from ted_array_driver.estimation import EstimatorParams, seed_params
-from ted_array_driver.geometry import SEGMENTS_PER_AXIS, ArrayShape
-from ted_array_driver.protocol import Profile
+from ted_array_driver.core.config import DriverConfig, load_parameter_file
+from ted_array_driver.core.cycle import HEARTBEAT_INTERVAL_S, ArrayDriver, CycleState
+from ted_array_driver.core.estimation import EstimatorParams, seed_params
+from ted_array_driver.core.geometry import SEGMENTS_PER_AXIS, ArrayShape
+from ted_array_driver.core.protocol import Profile
 from ted_array_sim.simulation import Simulation
 
 

@@ -20,12 +20,12 @@ from rclpy.node import Node
 from ted_array_msgs.msg import SegmentTemperatures, SimTruth
 from ted_array_msgs.srv import InjectFault
 
-from ted_array_driver.can_bus import open_bus
-from ted_array_driver.config import ParamSpec, check_parameters
-from ted_array_driver.errors import ConfigError
-from ted_array_driver.protocol import REPORT_ID, Profile
-from ted_array_driver.ros_params import declare_from_specs
-from ted_array_driver.ros_run import run
+from ted_array_driver.core.config import ParamSpec, check_parameters
+from ted_array_driver.core.errors import ConfigError
+from ted_array_driver.core.protocol import REPORT_ID, Profile
+from ted_array_driver.io.can_link import open_bus
+from ted_array_driver.ros.params import declare_from_specs
+from ted_array_driver.ros.run import run
 from ted_array_sim.firmware import Fault
 from ted_array_sim.link import LinkFaults
 from ted_array_sim.simulation import Simulation

@@ -13,9 +13,9 @@ from dataclasses import replace
 
 from can import Message
 
-from ted_array_driver.errors import ProtocolError
-from ted_array_driver.geometry import SEGMENTS_PER_AXIS, ArrayShape
-from ted_array_driver.protocol import (
+from ted_array_driver.core.errors import ProtocolError
+from ted_array_driver.core.geometry import SEGMENTS_PER_AXIS, ArrayShape
+from ted_array_driver.core.protocol import (
     BOARD_CONTROL_ID,
     DUTY_CMD_FD_ID,
     DUTY_CMD_ID,
@@ -27,7 +27,7 @@ from ted_array_driver.protocol import (
 )
 from ted_array_sim.firmware import BoardFirmware, Fault, FirmwareParams
 from ted_array_sim.link import FaultyLink, LinkFaults
-from ted_array_sim.plant import Plant, PlantParams
+from ted_array_sim.physics.plant import Plant, PlantParams
 
 
 def addressed_board(arbitration_id: int) -> int | None:

@@ -4,7 +4,7 @@
 rest duties, then random steps) through a known extended eq. 23 model, written here from the
 seed's equation independently of the code under test; :func:`write_bag` writes the driver's
 ``readings`` and the thermocouples' ``reference_temperature`` into a bag with rosbags' Writer.
-Run as a script it writes a bag through :class:`ted_array_driver.bag.BagWriterThread`, says
+Run as a script it writes a bag through :class:`ted_array_driver.io.bags.BagWriterThread`, says
 so, and waits to be killed (the SIGKILL tests).
 """
 
@@ -232,7 +232,7 @@ def storage_file(bag: Path) -> Path:
 
 def _write_and_wait(path: str, storage: str, shape: str, seed: str) -> None:
     """Write a synthetic bag through BagWriterThread, flush it, then wait to be killed."""
-    from ted_array_driver.bag import BagWriterThread, TopicSpec, make_typestore
+    from ted_array_driver.io.bags import BagWriterThread, TopicSpec, make_typestore
 
     store = make_typestore()
     axes, segments = (int(x) for x in shape.split('x'))

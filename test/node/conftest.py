@@ -15,7 +15,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from ted_array_msgs.msg import ArrayState
 
-from ted_array_driver.node import DriverNode
+from ted_array_driver.ros.driver_node import DriverNode
 from ted_array_sim.node import SimNode
 
 

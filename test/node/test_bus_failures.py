@@ -24,8 +24,8 @@ from faulty_bus import (
 )
 from ted_array_msgs.msg import ArrayState, TendonGoals
 
-from ted_array_driver import node as driver_node
-from ted_array_driver.node import REOPEN_AFTER_FAILURES
+from ted_array_driver.ros import driver_node
+from ted_array_driver.ros.driver_node import REOPEN_AFTER_FAILURES
 
 #: Cycles per second of simulated time (the boards' report rate).
 CYCLE_HZ = 50.0

@@ -29,7 +29,8 @@ from ted_array_msgs.msg import ArrayState, SimTruth, TendonGoals
 from ted_array_msgs.srv import InjectFault
 
 AXES, SEGMENTS = 12, 8
-#: The calibration of the simulator with seed 1 (python -m ted_array_sim.experiments).
+#: The calibration of the simulator with seed 1
+#: (python -m ted_array_sim.experiments.calibration_loop).
 SIM_CALIBRATION = str(REPO / 'config' / 'calibration' / 'sim_seed1.yaml')
 
 

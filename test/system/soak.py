@@ -22,7 +22,7 @@ from measure import CHANNEL_FAULTS, CpuMeter, Cycles, GoalCycler, cycles, rss_mb
 from support import Finished, Proc, wait_for
 from ted_array_msgs.msg import ArrayState, SimTruth
 
-from ted_array_driver.bag import read_messages
+from ted_array_driver.io.bags import read_messages
 
 #: RSS is compared with its value at the end of the warm-up, s.
 WARMUP_S = 15.0
@@ -138,7 +138,7 @@ def run_soak(duration_s: float, bag: Path, warmup_s: float = WARMUP_S) -> SoakRe
     recorder: Proc | None = None
     try:
         hand.start()
-        recorder = Proc.python('-m', 'ted_array_driver.record', '-o', str(bag),
+        recorder = Proc.python('-m', 'ted_array_driver.tools.record', '-o', str(bag),
                                'readings', 'state')
         assert wait_for(lambda: 'recording' in recorder.output()[1], 30.0), recorder.output()
         started = time.time()

@@ -20,8 +20,8 @@ from support import Proc, executable_path
 from ted_array_msgs.action import RunExcitation
 from ted_array_msgs.msg import ArrayState
 
-from ted_array_driver.bag import read_messages
-from ted_array_driver.calibration import Calibration
+from ted_array_driver.core.calibration_file import Calibration
+from ted_array_driver.io.bags import read_messages
 
 pytestmark = pytest.mark.system
 

@@ -10,7 +10,7 @@ pytestmark = pytest.mark.system
 
 def test_the_demo_plays_its_goals_and_writes_its_summary_and_figure(tmp_path) -> None:
     out = tmp_path / 'demo'
-    with Proc.python('-m', 'ted_array_driver.demo', '-o', str(out), '--steps', '3',
+    with Proc.python('-m', 'ted_array_driver.tools.demo', '-o', str(out), '--steps', '3',
                      '--channel', '239.74.163.99') as demo:
         finished = demo.wait(300.0)
     assert finished.returncode == 0, finished.stdout[-3000:] + finished.stderr[-3000:]

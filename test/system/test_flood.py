@@ -25,7 +25,7 @@ unpack), so 40,000 frames/s take 60-65% of a core before the driver does anythin
 same run measures 70-89% of a core for the driver from one run to the next on this 2-core
 machine. When it gets less than that, the kernel drops frames for its socket (0-10% of them
 in the runs measured): cycles then close with reports missing, and a few are lost. The
-receive buffer is kept small (ted_array_driver/can_bus.py) so that what the driver does read
+receive buffer is kept small (ted_array_driver/io/can_link.py) so that what the driver does read
 is fresh: with 8 MB of buffer the same overload showed as 200 ms of backlog and an estimate
 error of 5-8 degC RMS against the truth instead of frames lost. Where the kernel dropped
 nothing, no cycle was missed or late (bench_system's flood_* figures).

@@ -16,7 +16,7 @@ from mcap.reader import NonSeekingReader, make_reader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from support import REPO, Finished, Proc, wait_for
 
-from ted_array_driver.bag import BagError, make_typestore, read_messages
+from ted_array_driver.io.bags import BagError, make_typestore, read_messages
 
 pytestmark = pytest.mark.system
 
@@ -27,7 +27,7 @@ COUNT = 100  # per topic, at 50 Hz: 2 s
 
 
 def record(*args: str | Path) -> Proc:
-    return Proc.python('-m', 'ted_array_driver.record', *map(str, args))
+    return Proc.python('-m', 'ted_array_driver.tools.record', *map(str, args))
 
 
 def unique_topics() -> tuple[str, str]:

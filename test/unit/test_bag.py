@@ -1,4 +1,4 @@
-"""ted_array_driver.bag: the typestore, the threaded bag writer and read_messages."""
+"""ted_array_driver.io.bags: the typestore, the threaded bag writer and read_messages."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from mcap.reader import NonSeekingReader
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys.store import Typestore
 
-from ted_array_driver.bag import (
+from ted_array_driver.io.bags import (
     BagError,
     BagWriterThread,
     TopicSpec,

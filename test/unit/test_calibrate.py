@@ -33,19 +33,19 @@ from numpy.testing import assert_allclose, assert_array_equal
 from rosbags.typesys.store import Typestore
 
 import ted_array_driver
-from ted_array_driver.bag import make_typestore
-from ted_array_driver.calibrate import (
+from ted_array_driver.core.calibration_file import Calibration
+from ted_array_driver.core.errors import CalibrationError
+from ted_array_driver.core.estimation import seed_params
+from ted_array_driver.core.geometry import ArrayShape
+from ted_array_driver.core.identification import FitMethod, PeltierTerm
+from ted_array_driver.io.bags import make_typestore
+from ted_array_driver.tools.calibrate import (
     ReadingsSeries,
     ReferenceSeries,
     align,
     interpolate_reference,
     main,
 )
-from ted_array_driver.calibration import Calibration
-from ted_array_driver.errors import CalibrationError
-from ted_array_driver.estimation import seed_params
-from ted_array_driver.geometry import ArrayShape
-from ted_array_driver.identification import FitMethod, PeltierTerm
 
 HELPER = Path(__file__).resolve().parents[1] / 'calibration_bags.py'
 SMALL = (2, 8)
@@ -447,7 +447,7 @@ def test_bad_options_are_one_line_and_exit_2(tmp_path: Path, args: list[str],
 
 
 def test_the_module_runs_as_a_program_and_refuses_without_a_traceback(tmp_path: Path) -> None:
-    done = subprocess.run([sys.executable, '-m', 'ted_array_driver.calibrate',
+    done = subprocess.run([sys.executable, '-m', 'ted_array_driver.tools.calibrate',
                            str(tmp_path / 'nowhere'), '-o', str(tmp_path / 'c.yaml')],
                           capture_output=True, text=True, timeout=60)
     assert done.returncode == 2

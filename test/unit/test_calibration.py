@@ -12,16 +12,16 @@ import yaml
 from numpy.testing import assert_allclose, assert_array_equal
 
 import ted_array_driver
-from ted_array_driver.calibration import (
+from ted_array_driver.core.calibration_file import (
     FORMAT,
     Calibration,
     CalibrationQuality,
     Provenance,
 )
-from ted_array_driver.errors import CalibrationError
-from ted_array_driver.estimation import discretise, seed_params
-from ted_array_driver.geometry import DEFAULT_SHAPE, ArrayShape
-from ted_array_driver.identification import (
+from ted_array_driver.core.errors import CalibrationError
+from ted_array_driver.core.estimation import discretise, seed_params
+from ted_array_driver.core.geometry import DEFAULT_SHAPE, ArrayShape
+from ted_array_driver.core.identification import (
     DynamicFit,
     FitFailure,
     FitMethod,

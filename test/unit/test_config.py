@@ -6,8 +6,8 @@ import math
 
 import pytest
 
-from ted_array_driver.config import ParamSpec, check_parameters, load_parameter_file
-from ted_array_driver.errors import ConfigError
+from ted_array_driver.core.config import ParamSpec, check_parameters, load_parameter_file
+from ted_array_driver.core.errors import ConfigError
 
 GAIN = ParamSpec('gain', 'float', 'a gain', minimum=0.0, maximum=10.0)
 MODE = ParamSpec('mode', 'str', 'a mode', choices=('a', 'b'))

@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 from support import REPO
 
-from ted_array_driver.config import DRIVER_PARAMS, DriverConfig, load_parameter_file
-from ted_array_driver.errors import ConfigError
+from ted_array_driver.core.config import DRIVER_PARAMS, DriverConfig, load_parameter_file
+from ted_array_driver.core.errors import ConfigError
 
 DRIVER_YAML = REPO / 'config' / 'driver.yaml'
 

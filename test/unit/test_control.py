@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ted_array_driver.control import ControlParams, TemperatureController
-from ted_array_driver.errors import ConfigError
+from ted_array_driver.core.control import ControlParams, TemperatureController
+from ted_array_driver.core.errors import ConfigError
 
 SHAPE = (2, 3)
 

@@ -1,4 +1,4 @@
-"""Flip times and the seed's Fig. 10 on the simulated hand (ted_array_sim.control_experiments).
+"""Flip times and the seed's Fig. 10 on the simulated hand (ted_array_sim.experiments.control).
 
 Acceptance items with loose bounds; the figures themselves are measured by
 bench/bench_control.py. The simulated hand with seed 1 and its shipped calibration.
@@ -11,8 +11,8 @@ import math
 import numpy as np
 import pytest
 
-from ted_array_driver.segments import Phase
-from ted_array_sim.control_experiments import (
+from ted_array_driver.core.segments import Phase
+from ted_array_sim.experiments.control import (
     DEFAULT_KI_PER_C_S,
     Fig10Result,
     FlipComparison,

@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 from can import Message
 
-from ted_array_driver.calibration import Calibration
-from ted_array_driver.driver import BoardState, CycleState, SegmentFault
-from ted_array_driver.errors import ConfigError
-from ted_array_driver.estimation import SegmentStatus
-from ted_array_driver.protocol import ReportPart, report_frame_id
-from ted_array_driver.segments import Phase
-from ted_array_sim import experiments as ex
+from ted_array_driver.core.calibration_file import Calibration
+from ted_array_driver.core.cycle import BoardState, CycleState, SegmentFault
+from ted_array_driver.core.errors import ConfigError
+from ted_array_driver.core.estimation import SegmentStatus
+from ted_array_driver.core.protocol import ReportPart, report_frame_id
+from ted_array_driver.core.segments import Phase
+from ted_array_sim.experiments import calibration_loop as ex
 from ted_array_sim.firmware import Fault
 from ted_array_sim.link import LinkFaults
 from ted_array_sim.loopback import Loopback, default_driver_config

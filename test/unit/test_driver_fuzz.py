@@ -16,8 +16,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from support import REPO
 
-from ted_array_driver.calibration import Calibration
-from ted_array_driver.errors import ConfigError
+from ted_array_driver.core.calibration_file import Calibration
+from ted_array_driver.core.errors import ConfigError
 from ted_array_sim.loopback import Loopback, default_driver_config
 
 PARAMS = Calibration.load(REPO / 'config' / 'calibration' / 'sim_seed1.yaml').params

@@ -11,8 +11,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose, assert_array_equal
 
-from ted_array_driver.errors import CalibrationError
-from ted_array_driver.estimation import (
+from ted_array_driver.core.errors import CalibrationError
+from ted_array_driver.core.estimation import (
     SEED_B_SS_C_PER_V,
     SEED_D_SS_C_PER_A2,
     SEED_E_SS_C_PER_W,
@@ -29,7 +29,7 @@ from ted_array_driver.estimation import (
     simulate,
     static_estimate,
 )
-from ted_array_driver.geometry import DEFAULT_SHAPE, ArrayShape
+from ted_array_driver.core.geometry import DEFAULT_SHAPE, ArrayShape
 
 SHAPE = DEFAULT_SHAPE.shape
 OK, HELD, INVALID = SegmentStatus.OK, SegmentStatus.HELD, SegmentStatus.INVALID

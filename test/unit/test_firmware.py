@@ -11,7 +11,7 @@ from can import Message
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ted_array_driver.protocol import (
+from ted_array_driver.core.protocol import (
     COMMAND_TIMEOUT_S,
     WATCHDOG_S,
     BoardControl,
@@ -23,7 +23,7 @@ from ted_array_driver.protocol import (
 )
 from ted_array_sim.firmware import BoardFirmware, Fault
 from ted_array_sim.link import FaultyLink, LinkFaults
-from ted_array_sim.plant import Plant
+from ted_array_sim.physics.plant import Plant
 from ted_array_sim.simulation import Simulation
 
 DUTY = (0.5,) * 8

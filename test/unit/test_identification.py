@@ -12,10 +12,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose, assert_array_equal
 
-from ted_array_driver.calibration import Calibration
-from ted_array_driver.errors import CalibrationError
-from ted_array_driver.estimation import simulate
-from ted_array_driver.identification import (
+from ted_array_driver.core.calibration_file import Calibration
+from ted_array_driver.core.errors import CalibrationError
+from ted_array_driver.core.estimation import simulate
+from ted_array_driver.core.identification import (
     FitFailure,
     FitMethod,
     IdentificationOptions,

@@ -9,9 +9,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ted_array_driver.errors import ConfigError
-from ted_array_driver.geometry import ArrayShape
-from ted_array_sim.plant import (
+from ted_array_driver.core.errors import ConfigError
+from ted_array_driver.core.geometry import ArrayShape
+from ted_array_sim.physics.plant import (
     KELVIN_OFFSET,
     Plant,
     PlantParams,

@@ -18,9 +18,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
-from ted_array_driver import protocol
-from ted_array_driver.errors import ProtocolError
-from ted_array_driver.protocol import (
+from ted_array_driver.core import protocol
+from ted_array_driver.core.errors import ProtocolError
+from ted_array_driver.core.protocol import (
     COMMAND_TIMEOUT_S,
     OVERCURRENT_TRIP_A,
     WATCHDOG_S,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from support import REPO
 
-from ted_array_driver.config import DRIVER_PARAMS
+from ted_array_driver.core.config import DRIVER_PARAMS
 from ted_array_sim.node import SIM_PARAMS
 
 README = (REPO / 'README.md').read_text()

@@ -8,9 +8,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from ted_array_driver.control import HARDWARE_MAX_DUTY
-from ted_array_driver.errors import ConfigError
-from ted_array_driver.safety import SafetyLimits, implausible, limit_duty
+from ted_array_driver.core.control import HARDWARE_MAX_DUTY
+from ted_array_driver.core.errors import ConfigError
+from ted_array_driver.core.safety import SafetyLimits, implausible, limit_duty
 
 SHAPE = (3, 4)
 LIMITS = SafetyLimits(max_temp_c=110.0, heat_duty_limit=0.7, cool_duty_limit=0.6)

@@ -7,8 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ted_array_driver.errors import ConfigError
-from ted_array_driver.segments import (
+from ted_array_driver.core.errors import ConfigError
+from ted_array_driver.core.segments import (
     RELEASE_AFTER_S,
     Phase,
     SegmentParams,

@@ -2,7 +2,7 @@
 
     python bare_transport.py CHANNEL DURATION_S [AXES]
 
-Opens the bus as the driver does (ted_array_driver.can_bus.open_bus), receives every frame
+Opens the bus as the driver does (ted_array_driver.io.can_link.open_bus), receives every frame
 with ``recv`` the way the driver's control thread does (a timeout up to the next 20 ms
 tick), and sends what the driver sends, as many frames and as often: a heartbeat and a
 DUTY_CMD per board every 20 ms, a BOARD_CONTROL per board every second. The frames are
@@ -18,8 +18,8 @@ import time
 
 import numpy as np
 
-from ted_array_driver.can_bus import open_bus
-from ted_array_driver.protocol import Codec
+from ted_array_driver.core.protocol import Codec
+from ted_array_driver.io.can_link import open_bus
 
 PERIOD_S = 0.02
 CONTROL_PERIOD_S = 1.0

@@ -38,8 +38,8 @@ import can
 import numpy as np
 from can.interfaces.udp_multicast.utils import pack_message
 
-from ted_array_driver.errors import ProtocolError
-from ted_array_driver.protocol import (
+from ted_array_driver.core.errors import ProtocolError
+from ted_array_driver.core.protocol import (
     BOARD_CONTROL_ID,
     DUTY_CMD_ID,
     HEARTBEAT_ID,

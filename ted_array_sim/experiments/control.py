@@ -5,7 +5,7 @@ Both run the driver core against the simulator in one process
 judged on the simulator's truth (``plant.sma_temp_c``, ``plant.austenite_fraction``), not
 on the driver's own estimates.
 
-**Flip times** (segmented binary control, ted_array_driver/segments.py). The whole hand is
+**Flip times** (segmented binary control, ted_array_driver/core/segments.py). The whole hand is
 first left idle with every goal 0 for ``settle_s`` (so the standby strategy's idle segments
 sit at their standby setpoint, As - margin); then each chosen tendon in turn is stepped
 0 -> 8 hot segments, left ``step_s``, stepped 8 -> 0 and left ``step_s`` again. A segment's
@@ -35,8 +35,8 @@ static estimate (eq. 5). Per half-period, on the truth:
 Summaries: mean error over all half-periods, median settling time, the fraction of the
 half-periods settled before their last 2 s began, largest overshoot, rms ripple.
 
-CLI: ``python -m ted_array_sim.control_experiments flips -o DIR`` and
-``python -m ted_array_sim.control_experiments fig10 -o DIR`` print the tables and write
+CLI: ``python -m ted_array_sim.experiments.control flips -o DIR`` and
+``python -m ted_array_sim.experiments.control fig10 -o DIR`` print the tables and write
 DIR/flips.png and DIR/fig10.png (and the tables as .txt beside them).
 """
 
@@ -53,12 +53,12 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import numpy.typing as npt
 
-from ted_array_driver.calibration import Calibration
-from ted_array_driver.driver import CycleState
-from ted_array_driver.estimation import EstimatorParams
-from ted_array_driver.geometry import SEGMENTS_PER_AXIS
-from ted_array_driver.segments import Phase
-from ted_array_sim.experiments import REFERENCE_NOISE_C
+from ted_array_driver.core.calibration_file import Calibration
+from ted_array_driver.core.cycle import CycleState
+from ted_array_driver.core.estimation import EstimatorParams
+from ted_array_driver.core.geometry import SEGMENTS_PER_AXIS
+from ted_array_driver.core.segments import Phase
+from ted_array_sim.experiments.calibration_loop import REFERENCE_NOISE_C
 from ted_array_sim.loopback import Loopback, default_driver_config
 
 if TYPE_CHECKING:
@@ -70,7 +70,7 @@ BoolArray = npt.NDArray[np.bool_]
 
 #: The simulated hand the shipped calibration belongs to, and that calibration.
 SIM_SEED = 1
-CALIBRATION_FILE = (Path(__file__).resolve().parents[1] / 'config' / 'calibration'
+CALIBRATION_FILE = (Path(__file__).resolve().parents[2] / 'config' / 'calibration'
                     / 'sim_seed1.yaml')
 #: Truth thresholds of a finished flip: austenite fraction above (hot) / below (cold).
 HOT_FRACTION = 0.95
@@ -671,7 +671,7 @@ def _write_text(path: Path, text: str) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m ted_array_sim.control_experiments {flips,fig10} -o DIR``.
+    """``python -m ted_array_sim.experiments.control {flips,fig10} -o DIR``.
 
     ``flips`` steps tendons 0 -> 8 -> 0 hot segments with both strategies and prints the
     flip times (``--axes``: which tendons, one after another; default 0); ``fig10`` runs the
@@ -680,7 +680,7 @@ def main(argv: list[str] | None = None) -> int:
     """
     import argparse
 
-    parser = argparse.ArgumentParser(prog='python -m ted_array_sim.control_experiments',
+    parser = argparse.ArgumentParser(prog='python -m ted_array_sim.experiments.control',
                                      description=main.__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest='command', required=True)

@@ -14,10 +14,10 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from ted_array_driver.calibration import Calibration
-from ted_array_driver.driver import CycleState
-from ted_array_driver.excitation import ExcitationParams, ExcitationProgram
-from ted_array_driver.identification import Recording, identify
+from ted_array_driver.core.calibration_file import Calibration
+from ted_array_driver.core.cycle import CycleState
+from ted_array_driver.core.excitation import ExcitationParams, ExcitationProgram
+from ted_array_driver.core.identification import Recording, identify
 from ted_array_sim.loopback import Loopback
 
 FloatArray = npt.NDArray[np.float64]
@@ -159,7 +159,9 @@ def estimate_errors(trace: Trace, range_c: tuple[float, float] = (-math.inf, mat
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m ted_array_sim.experiments``: calibrate a simulated hand, or evaluate one.
+    """Calibrate a simulated hand, or evaluate one.
+
+    ``python -m ted_array_sim.experiments.calibration_loop``.
 
     ``calibrate --seed N -o FILE`` plays the excitation program on the simulator with
     seed N (the sim node's ``seed`` parameter: the same per-segment spread) and writes the
@@ -168,7 +170,7 @@ def main(argv: list[str] | None = None) -> int:
     """
     import argparse
 
-    parser = argparse.ArgumentParser(prog='python -m ted_array_sim.experiments',
+    parser = argparse.ArgumentParser(prog='python -m ted_array_sim.experiments.calibration_loop',
                                      description=main.__doc__)
     sub = parser.add_subparsers(dest='command', required=True)
     cal = sub.add_parser('calibrate')

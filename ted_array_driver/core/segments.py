@@ -25,7 +25,7 @@ from enum import Enum, IntEnum
 import numpy as np
 import numpy.typing as npt
 
-from ted_array_driver.errors import ConfigError
+from ted_array_driver.core.errors import ConfigError
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]

@@ -23,8 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from ted_array_driver.control import HARDWARE_MAX_DUTY
-from ted_array_driver.errors import ConfigError
+from ted_array_driver.core.control import HARDWARE_MAX_DUTY
+from ted_array_driver.core.errors import ConfigError
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]

@@ -5,7 +5,7 @@ and eq. 23), the segment planner, the controller and the safety gate, and runs t
 per estimation cycle. The cycle is paced by the boards' data: it runs when every board that
 is not stale has delivered its report of the cycle (or when a board's next report arrives
 first, or a deadline passes), so it runs unchanged against real boards and against a
-simulator running faster than real time. The node (ted_array_driver/node.py) feeds it
+simulator running faster than real time. The node (ted_array_driver/ros/driver_node.py) feeds it
 frames and wall-clock times, sends what it returns and converts the state to messages.
 
 Arrays have the array shape (axes, segments_per_axis); per-axis arrays shape (axes,).
@@ -21,19 +21,19 @@ import numpy as np
 import numpy.typing as npt
 from can import Message
 
-from ted_array_driver.config import DriverConfig
-from ted_array_driver.control import TemperatureController
-from ted_array_driver.errors import ConfigError, ProtocolError
-from ted_array_driver.estimation import (
+from ted_array_driver.core.config import DriverConfig
+from ted_array_driver.core.control import TemperatureController
+from ted_array_driver.core.errors import ConfigError, ProtocolError
+from ted_array_driver.core.estimation import (
     Decimator,
     DynamicEstimator,
     EstimatorParams,
     SegmentStatus,
     static_estimate,
 )
-from ted_array_driver.excitation import ExcitationProgram
-from ted_array_driver.geometry import SAMPLE_RATE_HZ, SEGMENTS_PER_AXIS, ArrayShape
-from ted_array_driver.protocol import (
+from ted_array_driver.core.excitation import ExcitationProgram
+from ted_array_driver.core.geometry import SAMPLE_RATE_HZ, SEGMENTS_PER_AXIS, ArrayShape
+from ted_array_driver.core.protocol import (
     COMMAND_TIMEOUT_S,
     BoardFlag,
     BoardReport,
@@ -45,8 +45,8 @@ from ted_array_driver.protocol import (
     SeebeckFrame,
     bus_load,
 )
-from ted_array_driver.safety import implausible, limit_duty
-from ted_array_driver.segments import Phase, SegmentPlanner
+from ted_array_driver.core.safety import implausible, limit_duty
+from ted_array_driver.core.segments import Phase, SegmentPlanner
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -209,7 +209,7 @@ class ArrayDriver:
       the commanded P and Q: HELD up to ``max_hold_s``, then INVALID (NaN) but still
       propagated, and resumed from that state when readings return within the estimator's
       ``max_bridge_s``; only after a longer gap is it re-initialised from eq. 5 (see
-      :mod:`ted_array_driver.estimation`).
+      :mod:`ted_array_driver.core.estimation`).
     * **Commands on a held estimate.** The held estimate cannot see what heating does to
       the wire (the fast part of the response is in V_S: at full duty 3-4 degC per cycle),
       so a HELD segment is heated at most as much as in its last OK cycle, and only for

@@ -52,8 +52,8 @@ from dataclasses import dataclass, fields
 import numpy as np
 import numpy.typing as npt
 
-from ted_array_driver.errors import ConfigError
-from ted_array_driver.geometry import DEFAULT_SHAPE, ArrayShape
+from ted_array_driver.core.errors import ConfigError
+from ted_array_driver.core.geometry import DEFAULT_SHAPE, ArrayShape
 
 FloatArray = npt.NDArray[np.float64]
 

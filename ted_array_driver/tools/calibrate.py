@@ -21,11 +21,11 @@ What it does:
    between two references at most three tolerances apart, is dropped, and counted.
    The samples are put on the driver's cycle grid (``cycle`` / ``rate_hz``), so that a
    missing message is a gap (invalid samples), not a shifted time axis.
-3. Builds the :class:`~ted_array_driver.identification.Recording`, with the Peltier work
+3. Builds the :class:`~ted_array_driver.core.identification.Recording`, with the Peltier work
    ``Q = current_a * duty * seebeck_v`` per sample, and runs the identification (eq. 5 with
    the Peltier term, eq. 23).
 4. Writes the calibration YAML atomically (:meth:`Calibration.save`) and, with ``--report``,
-   the figures and ``summary.txt`` (:mod:`ted_array_driver.calibration_report`).
+   the figures and ``summary.txt`` (:mod:`ted_array_driver.tools.report`).
 
 Segments that cannot be fitted fail the whole calibration, naming them; ``--allow-partial``
 keeps the seed values for them instead (method ``fallback`` in the file's quality record).
@@ -57,12 +57,11 @@ import numpy as np
 import numpy.typing as npt
 import yaml
 
-from ted_array_driver.bag import make_typestore, read_messages
-from ted_array_driver.calibration import Calibration
-from ted_array_driver.errors import BagError, CalibrationError, TedArrayError
-from ted_array_driver.estimation import seed_params
-from ted_array_driver.geometry import ArrayShape
-from ted_array_driver.identification import (
+from ted_array_driver.core.calibration_file import Calibration
+from ted_array_driver.core.errors import BagError, CalibrationError, TedArrayError
+from ted_array_driver.core.estimation import seed_params
+from ted_array_driver.core.geometry import ArrayShape
+from ted_array_driver.core.identification import (
     FitFailure,
     FitMethod,
     Identification,
@@ -71,6 +70,7 @@ from ted_array_driver.identification import (
     Recording,
     identify,
 )
+from ted_array_driver.io.bags import make_typestore, read_messages
 
 PROG = 'calibrate'
 READINGS_TYPE = 'ted_array_msgs/msg/BoardReadings'
@@ -1089,7 +1089,7 @@ def _fit_lines(calibration: Calibration, fallback: Sequence[str]) -> list[str]:
 
 def run(options: Options, stdout: TextIO, stderr: TextIO) -> int:
     """Do the whole job; raise TedArrayError subclasses for the user's errors."""
-    from ted_array_driver import calibration_report as report
+    from ted_array_driver.tools import report
 
     _check_outputs(options)
     show = options.progress if options.progress is not None else stderr.isatty()

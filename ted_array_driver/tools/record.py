@@ -6,7 +6,7 @@ On a full ROS 2 Jazzy install ``ros2 bag record -o DIR TOPIC ...`` does the same
 tool exists for pip-based installs without rosbag2. The bag it writes is a regular rosbag2
 bag (metadata version 9, as Jazzy writes it; mcap by default, sqlite3 with ``-s sqlite3``)
 with complete message definitions, readable by ``ros2 bag info/play``, rosbags, the mcap
-tools and :func:`ted_array_driver.bag.read_messages`.
+tools and :func:`ted_array_driver.io.bags.read_messages`.
 
 How it records:
 
@@ -20,7 +20,7 @@ How it records:
 - Each message is stored with its receive time: the DDS reception time, on the system
   clock, ns since the epoch (what rosbag2 stores), not the header stamp.
 - The executor's callback only queues the bytes; a separate thread writes them (see
-  :class:`ted_array_driver.bag.BagWriterThread`), so a slow disk never blocks the
+  :class:`ted_array_driver.io.bags.BagWriterThread`), so a slow disk never blocks the
   subscriptions, and flushes every second, so a killed recording keeps all but its last
   second (but has no metadata.yaml).
 - SIGINT or SIGTERM stops the recording: the messages already received are written, the
@@ -66,7 +66,8 @@ from rosbags.interfaces import (
 )
 from rosbags.typesys.store import Typestore
 
-from ted_array_driver.bag import (
+from ted_array_driver.core.errors import BagError
+from ted_array_driver.io.bags import (
     DEFAULT_STORAGE,
     STORAGES,
     BagWriterThread,
@@ -76,7 +77,6 @@ from ted_array_driver.bag import (
     add_message_types,
     jazzy_typestore,
 )
-from ted_array_driver.errors import BagError
 
 PROG = 'record'
 NODE_NAME = 'ted_array_record'

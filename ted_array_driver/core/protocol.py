@@ -27,7 +27,7 @@ The simulator sends the reports of all boards at once: :meth:`Codec.encode_repor
 :class:`ReportBatch` (the reports as arrays, one row per board) with numpy, byte for byte
 what :meth:`Codec.encode_report` makes of each report, with the same validation.
 
-Run ``python -m ted_array_driver.protocol`` to print the bus-load budget.
+Run ``python -m ted_array_driver.core.protocol`` to print the bus-load budget.
 """
 
 from __future__ import annotations
@@ -43,8 +43,8 @@ import numpy as np
 import numpy.typing as npt
 from can import Message
 
-from ted_array_driver.errors import ProtocolError
-from ted_array_driver.geometry import AXES, SAMPLE_RATE_HZ, SEGMENTS_PER_AXIS
+from ted_array_driver.core.errors import ProtocolError
+from ted_array_driver.core.geometry import AXES, SAMPLE_RATE_HZ, SEGMENTS_PER_AXIS
 
 #: TED channels of one board; the protocol always carries all 8.
 TEDS_PER_BOARD = 8

@@ -15,10 +15,10 @@ from typing import Any, Union
 
 import yaml
 
-from ted_array_driver.control import ControlParams
-from ted_array_driver.errors import ConfigError
-from ted_array_driver.safety import SafetyLimits
-from ted_array_driver.segments import SegmentParams, Strategy
+from ted_array_driver.core.control import ControlParams
+from ted_array_driver.core.errors import ConfigError
+from ted_array_driver.core.safety import SafetyLimits
+from ted_array_driver.core.segments import SegmentParams, Strategy
 
 ParamValue = Union[bool, int, float, str, list[float], list[int], list[str]]
 

@@ -49,8 +49,8 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
-from ted_array_driver.geometry import DEFAULT_SHAPE, ArrayShape
-from ted_array_sim.plant_params import (
+from ted_array_driver.core.geometry import DEFAULT_SHAPE, ArrayShape
+from ted_array_sim.physics.params import (
     PlantParams,
     SegmentParams,
     default_plant_params,

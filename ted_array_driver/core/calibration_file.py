@@ -30,7 +30,7 @@ Pure (numpy, PyYAML); no ROS, no logging. Schema ``ted_array_calibration/1``::
       dynamic_samples: [[...]]  # consecutive sample pairs used (integers)
       method:          [[...]]  # equation_error | output_error | fallback
 
-Q = i * duty * V_S, the Peltier work's input (see :mod:`ted_array_driver.estimation`), came
+Q = i * duty * V_S, the Peltier work's input (see :mod:`ted_array_driver.core.estimation`), came
 after the first files: files without ``e_ss_c_per_w`` (and ``peltier_term``) still load, as
 the seed's model. :meth:`Calibration.save` always writes both. The format name stays
 ``ted_array_calibration/1``: old files are valid new files; a new file with e_ss is refused by
@@ -59,10 +59,10 @@ import numpy.typing as npt
 import yaml
 
 from ted_array_driver import __version__
-from ted_array_driver.errors import CalibrationError
-from ted_array_driver.estimation import SEED_ESTIMATION_RATE_HZ, EstimatorParams, seed_params
-from ted_array_driver.geometry import DEFAULT_SHAPE, ArrayShape
-from ted_array_driver.identification import FitMethod, Identification, PeltierTerm
+from ted_array_driver.core.errors import CalibrationError
+from ted_array_driver.core.estimation import SEED_ESTIMATION_RATE_HZ, EstimatorParams, seed_params
+from ted_array_driver.core.geometry import DEFAULT_SHAPE, ArrayShape
+from ted_array_driver.core.identification import FitMethod, Identification, PeltierTerm
 
 FORMAT = 'ted_array_calibration/1'
 SEED_SOURCE = 'seed defaults'
@@ -136,8 +136,8 @@ class CalibrationQuality:
         dynamic_r2: R^2 of the one-step increments of eq. 23.
         dynamic_rms_c: RMS error of eq. 23 run open-loop on V_S, degC.
         dynamic_samples: consecutive sample pairs used, int64.
-        method: :class:`~ted_array_driver.identification.FitMethod` codes, uint8.
-        peltier_term: :class:`~ted_array_driver.identification.PeltierTerm` codes, uint8:
+        method: :class:`~ted_array_driver.core.identification.FitMethod` codes, uint8.
+        peltier_term: :class:`~ted_array_driver.core.identification.PeltierTerm` codes, uint8:
             how e_ss was obtained (OFF for fallback segments whose e_ss is 0).
 
     """
@@ -219,7 +219,7 @@ class Calibration:
     def from_identification(cls, identification: Identification, source: str,
                             fallback: EstimatorParams | None = None,
                             created: str | None = None) -> Calibration:
-        """Build a calibration from :func:`~ted_array_driver.identification.identify`.
+        """Build a calibration from :func:`~ted_array_driver.core.identification.identify`.
 
         A segment that either fit failed for takes all five parameters from ``fallback``
         (converted to the identification's rate; method FALLBACK, quality NaN, peltier_term
@@ -296,7 +296,7 @@ class Calibration:
     def to_yaml(self) -> str:
         """Return the file text: a header comment and the document, one array row a line."""
         header = ('# TED array calibration: estimator parameters per segment, rows = axes, '
-                  'columns = segments.\n# Schema: ted_array_driver/calibration.py.\n')
+                  'columns = segments.\n# Schema: ted_array_driver/core/calibration_file.py.\n')
         return header + yaml.safe_dump(self.to_document(), sort_keys=False,
                                        default_flow_style=None, width=4096)
 

@@ -1,4 +1,4 @@
-"""The driver node: the ROS 2 shell around :class:`ted_array_driver.driver.ArrayDriver`.
+"""The driver node: the ROS 2 shell around :class:`ted_array_driver.core.cycle.ArrayDriver`.
 
 `ros2 run ted_array_driver driver`. Two threads:
 
@@ -38,21 +38,21 @@ from std_srvs.srv import SetBool
 from ted_array_msgs.action import RunExcitation, SetTendons
 from ted_array_msgs.msg import ArrayState, BoardReadings, SegmentTemperatures, TendonGoals
 
-from ted_array_driver.calibration import Calibration
-from ted_array_driver.can_bus import open_bus
-from ted_array_driver.config import DRIVER_PARAMS, DriverConfig
-from ted_array_driver.driver import (
+from ted_array_driver.core.calibration_file import Calibration
+from ted_array_driver.core.config import DRIVER_PARAMS, DriverConfig
+from ted_array_driver.core.cycle import (
     HEARTBEAT_INTERVAL_S,
     ArrayDriver,
     BoardState,
     CycleState,
 )
-from ted_array_driver.errors import CalibrationError, ConfigError, ProtocolError
-from ted_array_driver.estimation import EstimatorParams
-from ted_array_driver.excitation import ExcitationParams, ExcitationProgram
-from ted_array_driver.geometry import SEGMENTS_PER_AXIS, ArrayShape
-from ted_array_driver.ros_params import declare_from_specs
-from ted_array_driver.ros_run import run
+from ted_array_driver.core.errors import CalibrationError, ConfigError, ProtocolError
+from ted_array_driver.core.estimation import EstimatorParams
+from ted_array_driver.core.excitation import ExcitationParams, ExcitationProgram
+from ted_array_driver.core.geometry import SEGMENTS_PER_AXIS, ArrayShape
+from ted_array_driver.io.can_link import open_bus
+from ted_array_driver.ros.params import declare_from_specs
+from ted_array_driver.ros.run import run
 
 #: Consecutive send failures after which the bus is closed and opened again.
 REOPEN_AFTER_FAILURES = 20

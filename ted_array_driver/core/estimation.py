@@ -1,7 +1,7 @@
 """Sensorless SMA temperature estimation from Seebeck voltages (seed, section 3).
 
 Pure numpy; no ROS, no logging. Every per-segment array has shape ``(axes, segments_per_axis)``
-(see :mod:`ted_array_driver.geometry`), float64, row-major; recorded sequences put time first,
+(see :mod:`ted_array_driver.core.geometry`), float64, row-major; recorded sequences put time first,
 ``(n, axes, segments_per_axis)``.
 
 Models
@@ -83,8 +83,8 @@ from typing import NamedTuple, Union
 import numpy as np
 import numpy.typing as npt
 
-from ted_array_driver.errors import CalibrationError
-from ted_array_driver.geometry import DEFAULT_SHAPE, ArrayShape
+from ted_array_driver.core.errors import CalibrationError
+from ted_array_driver.core.geometry import DEFAULT_SHAPE, ArrayShape
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]

@@ -10,7 +10,7 @@ Procedure:
    temperature, V_S, P, Q and T_C have stayed steady for ``min_duration_s``
    (:class:`SteadyStateCriteria`); the seed picked these by hand.
 2. :func:`fit_static` fits eq. 5 with the Peltier term (see
-   :mod:`ted_array_driver.estimation`), ``T_ref - T_C = d_ss * P + e_ss * Q + b_ss * V_S``,
+   :mod:`ted_array_driver.core.estimation`), ``T_ref - T_C = d_ss * P + e_ss * Q + b_ss * V_S``,
    by least squares on the steady samples (no intercept, as in eq. 5), with ``e_ss >= 0``
    (:class:`PeltierTerm` says per segment how e_ss was obtained). With
    ``IdentificationOptions(peltier_term=False)`` it is the seed's two-regressor eq. 5.
@@ -45,8 +45,8 @@ from typing import NamedTuple, TypeVar
 import numpy as np
 import numpy.typing as npt
 
-from ted_array_driver.errors import CalibrationError
-from ted_array_driver.geometry import ArrayShape
+from ted_array_driver.core.errors import CalibrationError
+from ted_array_driver.core.geometry import ArrayShape
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]

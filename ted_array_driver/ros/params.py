@@ -10,7 +10,7 @@ from ament_index_python.packages import get_package_share_directory
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.node import Node
 
-from ted_array_driver.config import ParamSpec, load_parameter_file
+from ted_array_driver.core.config import ParamSpec, load_parameter_file
 
 _TYPES = {
     'bool': ParameterType.PARAMETER_BOOL,

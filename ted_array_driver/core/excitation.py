@@ -1,6 +1,6 @@
 """The calibration excitation program: open-loop duty steps and rests for every segment.
 
-What offline identification (ted_array_driver/identification.py) needs from a recording:
+What offline identification (ted_array_driver/core/identification.py) needs from a recording:
 
 * steady-state plateaus at several heating *and* cooling duties, for the static fit (seed
   eq. 5): with heating states alone P and V_S are nearly collinear and b_ss, d_ss cannot be
@@ -25,8 +25,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from ted_array_driver.errors import ConfigError
-from ted_array_driver.geometry import ArrayShape
+from ted_array_driver.core.errors import ConfigError
+from ted_array_driver.core.geometry import ArrayShape
 
 FloatArray = npt.NDArray[np.float64]
 

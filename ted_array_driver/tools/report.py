@@ -11,7 +11,7 @@ The report directory holds:
   with the 1:1 line and the pooled R^2 (the seed's Fig. 9, for the whole array);
 - ``dynamic_validation.png``: for a few segments (the worst, the quartiles, the best by
   open-loop error) the reference against eq. 23 run open-loop over the recording, as the
-  driver runs it (:func:`ted_array_driver.estimation.simulate`), calibrated and with the
+  driver runs it (:func:`ted_array_driver.core.estimation.simulate`), calibrated and with the
   seed defaults;
 - ``parameters.png``: axes x segments heat maps of b_ss, d_ss, e_ss, tau (from a1), alpha,
   the static and dynamic RMS residuals and the static R^2;
@@ -32,9 +32,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 import numpy.typing as npt
 
-from ted_array_driver.calibration import Calibration
-from ted_array_driver.estimation import EstimatorParams, simulate, static_estimate
-from ted_array_driver.identification import (
+from ted_array_driver.core.calibration_file import Calibration
+from ted_array_driver.core.estimation import EstimatorParams, simulate, static_estimate
+from ted_array_driver.core.identification import (
     FitMethod,
     IdentificationOptions,
     PeltierTerm,
