@@ -15,6 +15,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from ted_array_msgs.msg import ArrayState
 
+from ted_array_driver.io.can_link import BusFactory, open_bus
 from ted_array_driver.ros.driver_node import DriverNode
 from ted_array_sim.node import SimNode
 
@@ -23,13 +24,13 @@ class Hand:
     """Sim + driver + a probe node spinning in a background executor."""
 
     def __init__(self, context: Context, driver_params: dict[str, Any],
-                 sim_params: dict[str, Any]) -> None:
+                 sim_params: dict[str, Any], bus_factory: BusFactory = open_bus) -> None:
         channel = f'node_test_{uuid.uuid4().hex[:8]}'
         common = {'can_interface': 'virtual', 'can_channel': channel}
         self.sim = SimNode(context=context, parameter_overrides=[
             Parameter(k, value=v) for k, v in {**common, 'rate_factor': 3.0,
                                                **sim_params}.items()])
-        self.driver = DriverNode(context=context, parameter_overrides=[
+        self.driver = DriverNode(bus_factory, context=context, parameter_overrides=[
             Parameter(k, value=v) for k, v in {**common, **driver_params}.items()])
         self.probe = Node('probe', context=context)
         self.states: list[ArrayState] = []
@@ -71,8 +72,9 @@ class Hand:
 def hand_factory(context: Context) -> Iterator[Callable[..., Hand]]:
     hands: list[Hand] = []
 
-    def make(driver: dict[str, Any] | None = None, sim: dict[str, Any] | None = None) -> Hand:
-        hand = Hand(context, driver or {}, sim or {})
+    def make(driver: dict[str, Any] | None = None, sim: dict[str, Any] | None = None,
+             bus_factory: BusFactory = open_bus) -> Hand:
+        hand = Hand(context, driver or {}, sim or {}, bus_factory)
         hands.append(hand)
         return hand
 

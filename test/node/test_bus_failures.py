@@ -24,8 +24,7 @@ from faulty_bus import (
 )
 from ted_array_msgs.msg import ArrayState, TendonGoals
 
-from ted_array_driver.ros import driver_node
-from ted_array_driver.ros.driver_node import REOPEN_AFTER_FAILURES
+from ted_array_driver.io.can_link import REOPEN_AFTER_FAILURES, open_bus
 
 #: Cycles per second of simulated time (the boards' report rate).
 CYCLE_HZ = 50.0
@@ -39,11 +38,8 @@ BUS_OFF_MISSED_BUDGET = 0.25
 
 
 @pytest.fixture
-def faults(monkeypatch: pytest.MonkeyPatch) -> BusFaults:
-    injected = BusFaults()
-    monkeypatch.setattr(driver_node, 'open_bus', faulty_open_bus(driver_node.open_bus,
-                                                                 injected))
-    return injected
+def faults() -> BusFaults:
+    return BusFaults()
 
 
 class Watched:
@@ -91,7 +87,7 @@ class Watched:
 
 @pytest.fixture
 def watched(faults: BusFaults, hand_factory) -> Watched:
-    hand = hand_factory()
+    hand = hand_factory(bus_factory=faulty_open_bus(open_bus, faults))
     w = Watched(hand)
     w.wait_all_ok()
     w.wait_diagnostics(lambda v: int(v['cycles']) > 0)
@@ -126,7 +122,7 @@ def test_a_full_transmit_queue_for_a_while_is_counted_and_control_carries_on(
     assert done >= (1.0 - MISSED_BUDGET) * due, f'{done} cycles run, {due:.0f} due'
     values = watched.wait_diagnostics(lambda v: int(v['send_errors']) == 60)
     assert values['bus_reopens'] == '0'
-    assert watched.driver.send_errors == 60
+    assert watched.driver.link.send_errors == 60
     watched.hand.wait_for(lambda s: s.hot_segments[1] == 3, 30.0)
 
 
@@ -149,19 +145,19 @@ def test_bus_off_reopens_the_bus_keeps_publishing_and_control_recovers_after_it(
     assert not watched.hand.sim.sim.firmware.applied_duty.any()
     # Bus-off lasting seconds: the reopens have backed off (0.2, 0.4, 0.8, 1.6 s apart...);
     # without the back-off there would be about ten in this window.
-    reopens = watched.driver.reopens
+    reopens = watched.driver.link.reopens
     time.sleep(1.5)
-    assert watched.driver.reopens - reopens <= 2
+    assert watched.driver.link.reopens - reopens <= 2
 
     faults.clear()
-    reopens = watched.driver.reopens
+    reopens = watched.driver.link.reopens
     watched.wait_all_ok()
     watched.hand.wait_for(lambda s: s.hot_segments[2] == 2, 30.0)
-    assert watched.driver.reopens == reopens, 'a working bus is not reopened'
+    assert watched.driver.link.reopens == reopens, 'a working bus is not reopened'
     values = watched.wait_diagnostics(
         lambda v: int(v['send_errors']) == faults.failed_sends)
     assert int(values['bus_reopens']) == reopens
-    assert watched.driver.send_errors == faults.failed_sends
+    assert watched.driver.link.send_errors == faults.failed_sends
 
 
 def test_a_few_failed_reads_are_counted_and_survived(watched: Watched,
@@ -184,7 +180,7 @@ def test_a_bus_that_cannot_be_read_any_more_is_reopened_and_control_resumes(
     watched.wait_all_ok()
     watched.set_goal(4, 2)
     watched.hand.wait_for(lambda s: s.hot_segments[4] == 2, 30.0)
-    assert watched.driver.reopens == 1
+    assert watched.driver.link.reopens == 1
 
 
 def test_undecodable_datagrams_among_good_frames_do_not_slow_the_control_cycle(

@@ -1,0 +1,239 @@
+"""The driver's two actions: ``set_tendons`` (hot segments per tendon) and ``run_excitation``.
+
+Each goal runs as a coroutine on the executor, woken once per control cycle with the
+cycle's state; what the core is told goes through the host's lock.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from typing import Protocol
+
+import numpy as np
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.action.server import ServerGoalHandle
+from rclpy.impl.rcutils_logger import RcutilsLogger
+from rclpy.node import Node
+from rclpy.task import Future
+from ted_array_msgs.action import RunExcitation, SetTendons
+
+from ted_array_driver.core.config import DriverConfig
+from ted_array_driver.core.cycle import ArrayDriver, BoardState
+from ted_array_driver.core.errors import ConfigError
+from ted_array_driver.core.excitation import ExcitationParams, ExcitationProgram
+from ted_array_driver.core.geometry import ArrayShape
+from ted_array_driver.ros.messages import duration_of
+
+#: A goal is aborted when its fault (a stale or unreachable axis, outputs disabled) lasts
+#: this long, s: one lost report makes a board stale for a cycle, and a hand controller
+#: wants its goal kept through that.
+ABORT_AFTER_S = 0.5
+
+
+class ActionHost(Protocol):
+    """What the actions need of the driver node."""
+
+    lock: threading.Lock
+    core: ArrayDriver
+    config: DriverConfig
+    shape: ArrayShape
+
+    def next_cycle(self) -> Future: ...
+
+    def get_logger(self) -> RcutilsLogger: ...
+
+
+class Persistence:
+    """Whether a condition has held for ``after_s`` without a break."""
+
+    def __init__(self, after_s: float = ABORT_AFTER_S) -> None:
+        self.after_s = after_s
+        self._since_s: float | None = None
+
+    def update(self, holds: bool, now_s: float) -> bool:
+        if not holds:
+            self._since_s = None
+            return False
+        if self._since_s is None:
+            self._since_s = now_s
+        return now_s - self._since_s >= self.after_s
+
+
+class SetTendonsServer:
+    """``set_tendons``: move tendons to hot-segment counts; one goal owns each axis."""
+
+    def __init__(self, node: Node, host: ActionHost) -> None:
+        self._host = host
+        self._owner: dict[int, ServerGoalHandle] = {}
+        self.server = ActionServer(
+            node, SetTendons, 'set_tendons', execute_callback=self._execute,
+            goal_callback=self._on_goal, cancel_callback=lambda _: CancelResponse.ACCEPT)
+
+    def validate(self, goal: SetTendons.Goal) -> None:
+        """Raise ValueError with the reason if ``goal`` is malformed or out of range."""
+        shape = self._host.shape
+        axes, counts = bytes(goal.axis), bytes(goal.hot_segments)
+        if len(axes) != len(counts) or not axes:
+            raise ValueError(f'axis and hot_segments must be non-empty and of equal length, '
+                             f'got {len(axes)} and {len(counts)}')
+        if max(axes) >= shape.axes:
+            raise ValueError(f'axis {max(axes)} out of range 0..{shape.axes - 1}')
+        if max(counts) > shape.segments_per_axis:
+            raise ValueError(f'hot_segments {max(counts)} above {shape.segments_per_axis}')
+        if len(set(axes)) != len(axes):
+            raise ValueError('an axis appears twice')
+        if not math.isfinite(goal.timeout_s) or goal.timeout_s < 0.0:
+            raise ValueError(f'timeout_s must be >= 0, got {goal.timeout_s}')
+
+    def _on_goal(self, goal: SetTendons.Goal) -> GoalResponse:
+        try:
+            self.validate(goal)
+        except ValueError as exc:
+            self._host.get_logger().warn(f'set_tendons goal rejected: {exc}')
+            return GoalResponse.REJECT
+        return GoalResponse.ACCEPT
+
+    async def _execute(self, handle: ServerGoalHandle) -> SetTendons.Result:
+        host = self._host
+        goal = handle.request
+        axes = list(bytes(goal.axis))
+        counts = list(bytes(goal.hot_segments))
+        started = time.monotonic()
+        timeout = goal.timeout_s or host.config.action_timeout_s
+        result = SetTendons.Result()
+        for a in axes:
+            previous = self._owner.get(a)
+            if previous is not None and previous.is_active:
+                previous.abort()     # superseded; its execute loop notices and returns
+            self._owner[a] = handle
+        with host.lock:
+            host.core.set_goals(axes, counts)
+        failing = Persistence()
+        while True:
+            state = await host.next_cycle()
+            if any(int(state.goal[a]) != c for a, c in zip(axes, counts, strict=True)):
+                # A cycle computed before the goal was set (or after another client changed
+                # it): not evidence either way.
+                if handle.is_active and time.monotonic() - started < timeout:
+                    continue
+            elapsed = time.monotonic() - started
+            reached_counts = [int(state.hot_segments[a]) for a in axes]
+            result.hot_segments = reached_counts
+            result.elapsed = duration_of(elapsed)
+            if not handle.is_active:
+                result.success = False
+                result.message = 'superseded by a newer goal on the same axis'
+                return result
+            if handle.is_cancel_requested:
+                with host.lock:
+                    host.core.set_goals(axes, reached_counts)   # stay where we are
+                handle.canceled()
+                result.success = False
+                result.message = 'canceled'
+                return result
+            if all(state.reached[a] for a in axes):
+                handle.succeed()
+                result.success = True
+                result.message = f'reached in {elapsed:.2f} s'
+                return result
+            bad = [a for a in axes if not state.reachable[a]
+                   or state.board_status[a] in (BoardState.STALE, BoardState.FAULT)]
+            if failing.update(bool(bad) or not state.enabled, elapsed):
+                handle.abort()
+                result.success = False
+                result.message = (f'axis {bad[0]} cannot reach its goal: board '
+                                  f'{BoardState(int(state.board_status[bad[0]])).name.lower()}, '
+                                  f'{int(np.count_nonzero(state.segment_fault[bad[0]] == 0))}'
+                                  ' healthy segments' if bad else 'outputs disabled')
+                return result
+            if elapsed > timeout:
+                handle.abort()
+                result.success = False
+                result.message = f'timeout after {elapsed:.1f} s'
+                return result
+            handle.publish_feedback(
+                SetTendons.Feedback(hot_segments=reached_counts, elapsed_s=elapsed))
+
+
+class ExcitationServer:
+    """``run_excitation``: play the calibration program on every segment."""
+
+    def __init__(self, node: Node, host: ActionHost) -> None:
+        self._host = host
+        self.server = ActionServer(
+            node, RunExcitation, 'run_excitation', execute_callback=self._execute,
+            goal_callback=self._on_goal, cancel_callback=lambda _: CancelResponse.ACCEPT)
+
+    @staticmethod
+    def params_of(goal: RunExcitation.Goal) -> ExcitationParams:
+        """Return the program's parameters, or raise ValueError if ``goal`` is out of range."""
+        default = ExcitationParams()
+        if not math.isfinite(goal.plateau_s) or not 0.0 <= goal.plateau_s <= 600.0:
+            raise ValueError(f'plateau_s must be within 0..600 s, got {goal.plateau_s}')
+        levels = int(goal.levels) or len(default.heat_levels) + len(default.cool_levels)
+        if not 3 <= levels <= 20:
+            raise ValueError(f'levels must be within 3..20 (0 = default), got {goal.levels}')
+        heat = tuple(float(v) for v in np.linspace(0.12, 0.48, levels - 2))
+        return ExcitationParams(plateau_s=goal.plateau_s or default.plateau_s,
+                                heat_levels=heat, cool_levels=default.cool_levels)
+
+    def _on_goal(self, goal: RunExcitation.Goal) -> GoalResponse:
+        host = self._host
+        try:
+            self.params_of(goal)
+        except (ValueError, ConfigError) as exc:
+            host.get_logger().warn(f'run_excitation goal rejected: {exc}')
+            return GoalResponse.REJECT
+        with host.lock:
+            busy = host.core.excitation is not None
+        if busy:
+            host.get_logger().warn('run_excitation goal rejected: a program is running')
+            return GoalResponse.REJECT
+        return GoalResponse.ACCEPT
+
+    async def _execute(self, handle: ServerGoalHandle) -> RunExcitation.Result:
+        host = self._host
+        program = ExcitationProgram(host.shape, host.config.estimation_rate_hz,
+                                    self.params_of(handle.request),
+                                    seed=int(handle.request.seed))
+        with host.lock:
+            host.core.start_excitation(program)
+        started = time.monotonic()
+        failing = Persistence()
+        result = RunExcitation.Result()
+        host.get_logger().info(f'calibration excitation: {program.duration_s:.0f} s, record '
+                               'readings and reference_temperature now')
+        while True:
+            state = await host.next_cycle()
+            elapsed = time.monotonic() - started
+            result.elapsed = duration_of(elapsed)
+            with host.lock:
+                running = host.core.excitation is program
+            if handle.is_cancel_requested:
+                with host.lock:
+                    host.core.stop_excitation()
+                handle.canceled()
+                result.success, result.message = False, 'canceled'
+                return result
+            if not running and state.excitation_step < 0:
+                handle.succeed()
+                result.success = True
+                result.message = f'excitation done in {elapsed:.0f} s'
+                return result
+            stale = [a for a in range(host.shape.axes)
+                     if state.board_status[a] == BoardState.STALE]
+            # A board late by one report leaves a few invalid samples, which the
+            # identification skips: only a lasting fault ends the program.
+            if failing.update(not state.enabled or bool(stale), elapsed):
+                with host.lock:
+                    host.core.stop_excitation()
+                handle.abort()
+                result.success = False
+                result.message = ('outputs disabled' if not state.enabled
+                                  else f'board {stale[0]} stale: the recording is incomplete')
+                return result
+            step = max(state.excitation_step, 0)
+            handle.publish_feedback(RunExcitation.Feedback(
+                progress=step / program.steps, step=program.step_name(step)))
