@@ -1,7 +1,8 @@
 """Segmented control and temperature tracking on the simulated hand (seed 1, its calibration).
 
-The experiments of ted_array_sim/experiments/control.py (definitions in its docstring),
-driver defaults everywhere but what each row changes, judged on the simulator's truth:
+The experiments of ted_array_sim/experiments/flips.py and square_wave.py (definitions in
+their docstrings), driver defaults everywhere but what each row changes, judged on the
+simulator's truth:
 
 - flips: the hand idle (every goal 0) for 10 s, then every tendon in turn, 0 to 11, stepped
   0 -> 8 hot segments, 8 s, 8 -> 0, 8 s (96 heating and 96 cooling flips per strategy).
@@ -29,13 +30,8 @@ import sys
 
 import numpy as np
 
-from ted_array_sim.experiments.control import (
-    DEFAULT_KI_PER_C_S,
-    compare_strategies,
-    fig10,
-    fig10_table,
-    flip_table,
-)
+from ted_array_sim.experiments.flips import compare_strategies, flip_table
+from ted_array_sim.experiments.square_wave import DEFAULT_KI_PER_C_S, fig10, fig10_table
 
 AXES = tuple(range(12))
 

@@ -54,7 +54,7 @@ from ted_array_sim.experiments.calibration_loop import (
     estimate_errors,
     excite,
 )
-from ted_array_sim.experiments.control import SIM_SEED, phase_agreement, shipped_params
+from ted_array_sim.experiments.hand import SIM_SEED, phase_agreement, shipped_params
 from ted_array_sim.loopback import Loopback, default_driver_config
 
 RANGE_C = (40.0, 100.0)

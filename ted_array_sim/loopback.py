@@ -12,7 +12,8 @@ from collections.abc import Callable
 from typing import Any
 
 from ted_array_driver.core.config import DriverConfig, load_parameter_file
-from ted_array_driver.core.cycle import HEARTBEAT_INTERVAL_S, ArrayDriver, CycleState
+from ted_array_driver.core.cycle import HEARTBEAT_INTERVAL_S, ArrayDriver
+from ted_array_driver.core.cycle_state import CycleState
 from ted_array_driver.core.estimation import EstimatorParams, seed_params
 from ted_array_driver.core.geometry import SEGMENTS_PER_AXIS, ArrayShape
 from ted_array_driver.core.protocol import Profile

@@ -20,7 +20,8 @@ from rclpy.task import Future
 from ted_array_msgs.action import RunExcitation, SetTendons
 
 from ted_array_driver.core.config import DriverConfig
-from ted_array_driver.core.cycle import ArrayDriver, BoardState
+from ted_array_driver.core.cycle import ArrayDriver
+from ted_array_driver.core.cycle_state import BoardState
 from ted_array_driver.core.errors import ConfigError
 from ted_array_driver.core.excitation import ExcitationParams, ExcitationProgram
 from ted_array_driver.core.geometry import ArrayShape

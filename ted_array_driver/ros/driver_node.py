@@ -34,7 +34,8 @@ from ted_array_msgs.msg import ArrayState, BoardReadings, SegmentTemperatures, T
 
 from ted_array_driver.core.calibration_file import Calibration
 from ted_array_driver.core.config import DRIVER_PARAMS, DriverConfig
-from ted_array_driver.core.cycle import HEARTBEAT_INTERVAL_S, ArrayDriver, CycleState
+from ted_array_driver.core.cycle import HEARTBEAT_INTERVAL_S, ArrayDriver
+from ted_array_driver.core.cycle_state import CycleState
 from ted_array_driver.core.errors import CalibrationError, ConfigError, ProtocolError
 from ted_array_driver.core.estimation import EstimatorParams
 from ted_array_driver.core.geometry import SEGMENTS_PER_AXIS, ArrayShape

@@ -15,7 +15,7 @@ from builtin_interfaces.msg import Duration, Time
 from sensor_msgs.msg import Temperature
 from ted_array_msgs.msg import ArrayState, BoardReadings, SegmentTemperatures, TendonGoals
 
-from ted_array_driver.core.cycle import CycleState
+from ted_array_driver.core.cycle_state import CycleState
 from ted_array_driver.core.geometry import ArrayShape
 
 #: Variance of the heat-exchanger thermocouple, degC^2 (0.05 degC standard deviation).

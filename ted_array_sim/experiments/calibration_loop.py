@@ -15,7 +15,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ted_array_driver.core.calibration_file import Calibration
-from ted_array_driver.core.cycle import CycleState
+from ted_array_driver.core.cycle_state import CycleState
 from ted_array_driver.core.excitation import ExcitationParams, ExcitationProgram
 from ted_array_driver.core.identification import Recording, identify
 from ted_array_sim.loopback import Loopback

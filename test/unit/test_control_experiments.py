@@ -1,4 +1,4 @@
-"""Flip times and the seed's Fig. 10 on the simulated hand (ted_array_sim.experiments.control).
+"""Flip times and the seed's Fig. 10 on the simulated hand (ted_array_sim.experiments).
 
 Acceptance items with loose bounds; the figures themselves are measured by
 bench/bench_control.py. The simulated hand with seed 1 and its shipped calibration.
@@ -12,19 +12,15 @@ import numpy as np
 import pytest
 
 from ted_array_driver.core.segments import Phase
-from ted_array_sim.experiments.control import (
+from ted_array_sim.experiments.control import main, plot_fig10, plot_flips
+from ted_array_sim.experiments.flips import FlipComparison, compare_strategies, flip_table
+from ted_array_sim.experiments.hand import phase_agreement
+from ted_array_sim.experiments.square_wave import (
     DEFAULT_KI_PER_C_S,
     Fig10Result,
-    FlipComparison,
     TrackingTrace,
-    compare_strategies,
     fig10,
     fig10_table,
-    flip_table,
-    main,
-    phase_agreement,
-    plot_fig10,
-    plot_flips,
     tracking_metrics,
 )
 

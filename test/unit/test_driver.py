@@ -10,7 +10,7 @@ import pytest
 from can import Message
 
 from ted_array_driver.core.calibration_file import Calibration
-from ted_array_driver.core.cycle import BoardState, CycleState, SegmentFault
+from ted_array_driver.core.cycle_state import BoardState, CycleState, SegmentFault
 from ted_array_driver.core.errors import ConfigError
 from ted_array_driver.core.estimation import SegmentStatus
 from ted_array_driver.core.protocol import ReportPart, report_frame_id
