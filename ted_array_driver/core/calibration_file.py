@@ -39,17 +39,16 @@ older software (unknown key), which could not apply the term.
 :meth:`Calibration.load` raises :class:`CalibrationError` for a missing, unreadable or
 corrupt file, a wrong format or shape, NaN or infinite parameters and unstable dynamics;
 :meth:`Calibration.save` writes atomically (a temporary file in the same directory, then
-``os.replace``), so a reader never sees a half-written file.
+``os.replace``, :mod:`ted_array_driver.core.atomic_write`), so a reader never sees a
+half-written file.
 """
 
 from __future__ import annotations
 
-import contextlib
 import datetime
 import math
 import os
 import pathlib
-import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -59,6 +58,7 @@ import numpy.typing as npt
 import yaml
 
 from ted_array_driver import __version__
+from ted_array_driver.core.atomic_write import atomic_write_text
 from ted_array_driver.core.errors import CalibrationError
 from ted_array_driver.core.estimation import SEED_ESTIMATION_RATE_HZ, EstimatorParams, seed_params
 from ted_array_driver.core.geometry import DEFAULT_SHAPE, ArrayShape
@@ -370,33 +370,11 @@ class Calibration:
 
     def save(self, path: str | os.PathLike[str]) -> None:
         """Write this calibration to ``path`` atomically (never a half-written file)."""
-        path = pathlib.Path(path)
         text = self.to_yaml()   # serialise first: a failure here touches no file
-        directory = path.parent
         try:
-            handle, temporary = tempfile.mkstemp(
-                prefix=f'.{path.name}.', suffix='.tmp', dir=directory)
+            atomic_write_text(path, text)
         except OSError as exc:
             raise CalibrationError(f'cannot write calibration file {path}: {exc}') from exc
-        try:
-            with os.fdopen(handle, 'w', encoding='utf-8') as stream:
-                stream.write(text)
-                stream.flush()
-                os.fsync(stream.fileno())
-            os.chmod(temporary, 0o644)
-            os.replace(temporary, path)
-        except BaseException as exc:
-            with contextlib.suppress(OSError):
-                os.unlink(temporary)
-            if isinstance(exc, OSError):
-                raise CalibrationError(f'cannot write calibration file {path}: {exc}') from exc
-            raise
-        with contextlib.suppress(OSError):   # make the rename itself durable, where supported
-            descriptor = os.open(directory, os.O_RDONLY)
-            try:
-                os.fsync(descriptor)
-            finally:
-                os.close(descriptor)
 
 
 def _number(name: str, value: Any) -> float:

@@ -28,3 +28,10 @@ class BagError(TedArrayError):
 
     The message is one line meant for the user; the rosbags error, if any, is chained.
     """
+
+
+class UsageError(TedArrayError):
+    """Bad command-line input that is not a bag or calibration problem (options, paths, topics).
+
+    The tools report it as one line and exit with code 2, having written nothing.
+    """

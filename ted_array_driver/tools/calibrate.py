@@ -51,14 +51,14 @@ import urllib.parse
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, NoReturn, TextIO
+from typing import Any, TextIO
 
 import numpy as np
 import numpy.typing as npt
 import yaml
 
 from ted_array_driver.core.calibration_file import Calibration
-from ted_array_driver.core.errors import BagError, CalibrationError, TedArrayError
+from ted_array_driver.core.errors import BagError, CalibrationError, TedArrayError, UsageError
 from ted_array_driver.core.estimation import seed_params
 from ted_array_driver.core.geometry import ArrayShape
 from ted_array_driver.core.identification import (
@@ -71,6 +71,14 @@ from ted_array_driver.core.identification import (
     identify,
 )
 from ted_array_driver.io.bags import make_typestore, read_messages
+from ted_array_driver.tools.cli import (
+    EXIT_FAILED,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    EXIT_USAGE,
+    Parser,
+    one_line,
+)
 
 PROG = 'calibrate'
 READINGS_TYPE = 'ted_array_msgs/msg/BoardReadings'
@@ -86,8 +94,6 @@ RATE_WARNING_FRACTION = 0.1
 #: (at 3 % lost at random most of them are gone).
 GAP_WARNING_FRACTION = 0.01
 
-EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
-
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 BoolArray = npt.NDArray[np.bool_]
@@ -100,16 +106,8 @@ _STORAGE_SUFFIXES = {'.mcap': 'mcap', '.db3': 'sqlite3'}
 _READING_FIELDS = ('seebeck_v', 'current_a', 'duty', 'joule_a2', 'valid')
 
 
-class UsageError(TedArrayError):
-    """Bad input that is not a bag or calibration problem (options, output paths)."""
-
-
 class OutputError(TedArrayError):
     """The calibration was computed but a file could not be written (exit code 1)."""
-
-
-def _one_line(text: str) -> str:
-    return ' '.join(str(text).split())
 
 
 # --- progress ----------------------------------------------------------------------------------
@@ -534,7 +532,7 @@ def read_bag(bag_path: Path | str, readings_topic: str, reference_topic: str,
                     raise
                 sink = _Sink(readings_topic, reference_topic)
                 salvaged, truncated = _salvage(
-                    files, sink, progress, f'rosbags cannot read it ({_one_line(str(err))})')
+                    files, sink, progress, f'rosbags cannot read it ({one_line(str(err))})')
         elif files:
             salvaged, truncated = _salvage(
                 files, sink, progress, 'it has no metadata.yaml, so its recording was cut '
@@ -636,7 +634,7 @@ def _read_mcap_stream(path: Path, sink: _Sink, progress: Progress,
                     raise   # the installed interfaces are missing: not a damaged bag
                 except Exception as err:  # noqa: BLE001 - a message that does not decode
                     raise _Damaged(f'a {channel.topic} message does not decode as '
-                                   f'{schema.name}: {_one_line(str(err))}') from err
+                                   f'{schema.name}: {one_line(str(err))}') from err
                 sink.add(channel.topic, decoded)
         except EndOfFile:
             truncated = True
@@ -645,7 +643,7 @@ def _read_mcap_stream(path: Path, sink: _Sink, progress: Progress,
         except BagError:
             raise   # a topic of the wrong type, a malformed message: not salvageable
         except Exception as err:  # noqa: BLE001 - any damage ends the salvage at that point
-            truncated, damage = True, _one_line(f'{type(err).__name__}: {err}')
+            truncated, damage = True, one_line(f'{type(err).__name__}: {err}')
         position = stream.tell()
     progress.finish(position)
     seen.update(channels)
@@ -726,7 +724,7 @@ def _query_sqlite3(path: Path, sink: _Sink, progress: Progress, seen: set[str],
                 raise
             except Exception as err:  # noqa: BLE001 - a message that does not decode
                 raise BagError(f'bag {path} is corrupt: a {topic} message does not decode '
-                               f'as {msgtype} ({_one_line(str(err))})') from err
+                               f'as {msgtype} ({one_line(str(err))})') from err
             sink.add(topic, message)
             count += 1
             progress.update(count)
@@ -972,15 +970,9 @@ class Options:
     debug: bool
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> NoReturn:
-        # One line, not argparse's usage block: the user can ask for --help.
-        self.exit(EXIT_USAGE, f'{self.prog}: error: {message} (see {self.prog} --help)\n')
-
-
 def build_parser() -> argparse.ArgumentParser:
     """Return the command-line parser."""
-    parser = _Parser(
+    parser = Parser(
         prog=PROG,
         description='Fit the sensorless temperature estimator (seed eq. 5 with the Peltier '
                     "term, eq. 23) of every segment to a calibration bag: the driver's "
@@ -1167,10 +1159,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             return done.code if isinstance(done.code, int) else EXIT_USAGE
         return run(options, sys.stdout, stderr)
     except OutputError as err:
-        stderr.write(f'{PROG}: error: {_one_line(str(err))}\n')
+        stderr.write(f'{PROG}: error: {one_line(str(err))}\n')
         return EXIT_FAILED
     except TedArrayError as err:
-        stderr.write(f'{PROG}: error: {_one_line(str(err))}\n')
+        stderr.write(f'{PROG}: error: {one_line(str(err))}\n')
         return EXIT_USAGE
     except KeyboardInterrupt:
         stderr.write(f'\n{PROG}: interrupted; nothing written\n')
@@ -1178,7 +1170,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Exception as err:  # noqa: BLE001 - a bug: one line, the traceback with --debug
         if debug:
             traceback.print_exc()
-        stderr.write(f'{PROG}: internal error: {type(err).__name__}: {_one_line(str(err))} '
+        stderr.write(f'{PROG}: internal error: {type(err).__name__}: {one_line(str(err))} '
                      '(please report it; --debug shows the traceback)\n')
         return EXIT_FAILED
 

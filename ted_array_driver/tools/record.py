@@ -46,7 +46,7 @@ from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
 from types import FrameType
-from typing import Any, NoReturn
+from typing import Any
 
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
@@ -66,7 +66,7 @@ from rosbags.interfaces import (
 )
 from rosbags.typesys.store import Typestore
 
-from ted_array_driver.core.errors import BagError
+from ted_array_driver.core.errors import BagError, UsageError
 from ted_array_driver.io.bags import (
     DEFAULT_STORAGE,
     STORAGES,
@@ -76,6 +76,13 @@ from ted_array_driver.io.bags import (
     WriteSummary,
     add_message_types,
     jazzy_typestore,
+)
+from ted_array_driver.tools.cli import (
+    EXIT_FAILED,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    EXIT_USAGE,
+    Parser,
 )
 
 PROG = 'record'
@@ -92,14 +99,8 @@ POLL_PERIOD_S = 0.1
 # After the stop signal: take what DDS already delivered, for at most this long.
 DRAIN_LIMIT_S = 5.0
 
-EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
-
 # rmw's infinite duration, as rosbag2 stores it in metadata version 9.
 _INFINITE_NS = 2**63 - 1
-
-
-class UsageError(Exception):
-    """Bad input: reported as one line, exit code 2."""
 
 
 @dataclass(frozen=True)
@@ -112,15 +113,9 @@ class Options:
     timeout_s: float | None  # None: wait for the topics until interrupted
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> NoReturn:
-        # One line, not argparse's usage block: the user can ask for --help.
-        self.exit(EXIT_USAGE, f'{self.prog}: error: {message} (see {self.prog} --help)\n')
-
-
 def build_parser() -> argparse.ArgumentParser:
     """Return the command-line parser (the arguments of ``ros2 bag record`` it supports)."""
-    parser = _Parser(
+    parser = Parser(
         prog=PROG,
         description='Record topics to a rosbag2 bag (mcap or sqlite3) without rosbag2: '
                     'what `ros2 bag record -o DIR TOPIC ...` does on a full ROS 2 install. '

@@ -22,9 +22,7 @@ The report directory holds:
 from __future__ import annotations
 
 import math
-import os
-import tempfile
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -32,6 +30,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import numpy.typing as npt
 
+from ted_array_driver.core.atomic_write import atomic_write, atomic_write_text
 from ted_array_driver.core.calibration_file import Calibration
 from ted_array_driver.core.estimation import EstimatorParams, simulate, static_estimate
 from ted_array_driver.core.identification import (
@@ -267,21 +266,7 @@ def _figure(width_in: float, height_in: float) -> Figure:
 
 
 def _save(figure: Figure, path: Path) -> None:
-    _atomic(path, lambda temporary: figure.savefig(temporary, format='png'))
-
-
-def _atomic(path: Path, write: Callable[[str], object]) -> None:
-    """Write ``path`` through a temporary file in its directory, then rename it."""
-    handle, temporary = tempfile.mkstemp(prefix=f'.{path.name}.', suffix='.tmp',
-                                         dir=path.parent)
-    os.close(handle)
-    try:
-        write(temporary)
-        os.chmod(temporary, 0o644)
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
+    atomic_write(path, lambda temporary: figure.savefig(temporary, format='png'))
 
 
 def plot_static_fit(points: SteadyPoints, path: Path, axes_count: int) -> None:
@@ -449,5 +434,5 @@ def write_report(directory: Path | str, recording: Recording, calibration: Calib
         f'worst {worst(seed_rms)}',
     ]
     text = summary_text(calibration, header, full=True, extra=extra)
-    _atomic(paths[3], lambda temporary: Path(temporary).write_text(text, encoding='utf-8'))
+    atomic_write_text(paths[3], text)
     return paths

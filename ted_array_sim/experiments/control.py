@@ -10,14 +10,12 @@ DIR/flips.png and DIR/fig10.png (and the tables as .txt beside them).
 
 from __future__ import annotations
 
-import os
-import tempfile
-from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ted_array_driver.core.atomic_write import atomic_write, atomic_write_text
 from ted_array_sim.experiments.flips import (
     FlipComparison,
     compare_strategies,
@@ -42,22 +40,8 @@ def _figure(width_in: float, height_in: float) -> Figure:
     return Figure(figsize=(width_in, height_in), dpi=110, layout='constrained')
 
 
-def _atomic(path: Path, write: Callable[[str], object]) -> None:
-    """Write ``path`` through a temporary file in its directory, then rename it."""
-    handle, temporary = tempfile.mkstemp(prefix=f'.{path.name}.', suffix='.tmp',
-                                         dir=path.parent)
-    os.close(handle)
-    try:
-        write(temporary)
-        os.chmod(temporary, 0o644)
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-
-
 def _save(figure: Figure, path: Path) -> None:
-    _atomic(path, lambda temporary: figure.savefig(temporary, format='png'))
+    atomic_write(path, lambda temporary: figure.savefig(temporary, format='png'))
 
 
 def plot_fig10(result: Fig10Result, path: Path) -> None:
@@ -126,10 +110,6 @@ def plot_flips(result: FlipComparison, path: Path) -> None:
 # --- CLI ---------------------------------------------------------------------------------------
 
 
-def _write_text(path: Path, text: str) -> None:
-    _atomic(path, lambda temporary: Path(temporary).write_text(text + '\n'))
-
-
 def main(argv: list[str] | None = None) -> int:
     """``python -m ted_array_sim.experiments.control {flips,fig10} -o DIR``.
 
@@ -161,7 +141,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == 'flips':
         comparison = compare_strategies(args.axes, settle_s=args.settle_s, step_s=args.step_s)
         text = flip_table(comparison)
-        _write_text(out / 'flips.txt', text)
+        atomic_write_text(out / 'flips.txt', text + '\n')
         plot_flips(comparison, out / 'flips.png')
         print(text)
         print(f'wrote {out / "flips.txt"}, {out / "flips.png"}')
@@ -169,7 +149,7 @@ def main(argv: list[str] | None = None) -> int:
     result = fig10(ki_per_c_s=args.ki, pi_rows=('reference', 'dynamic'),
                    segment=(args.segment[0], args.segment[1]), duration_s=args.duration_s)
     text = fig10_table(result)
-    _write_text(out / 'fig10.txt', text)
+    atomic_write_text(out / 'fig10.txt', text + '\n')
     plot_fig10(result, out / 'fig10.png')
     print(text)
     print(f'wrote {out / "fig10.txt"}, {out / "fig10.png"}')
