@@ -4,7 +4,6 @@ Figures (medians of repeated measurements):
     estimator_step_us: one DynamicEstimator.step, every sample valid (valid mask checked),
         with the Peltier term (P, Q and V_S, e_ss != 0).
     estimator_step_faults_us: the same with faults: 2 dead segments, 1 held at a time.
-    estimator_pure_step_us: the reference estimator_step function, for comparison.
     decimator_push_us: one Decimator.push of a 200 Hz report.
     identify_420s_s: identify() on a synthetic 420 s recording at 50 Hz (three regressors,
         one transient refinement: the default options).
@@ -23,10 +22,7 @@ from ted_array_driver.core.estimation import (
     Decimator,
     DynamicEstimator,
     EstimatorParams,
-    Measurement,
     discretise,
-    estimator_step,
-    initial_state,
     simulate,
 )
 from ted_array_driver.core.geometry import DEFAULT_SHAPE
@@ -91,12 +87,6 @@ def run() -> dict[str, float]:
     figures['estimator_step_faults_us'] = _per_call_us(
         lambda: estimator.step(25.0, joule, seebeck, masks[next(counter) % 10],
                                peltier_w=peltier), 2000, 25)
-
-    state = initial_state()
-    measurement = Measurement(25.0, joule, peltier, seebeck, faulty)
-    state = estimator_step(state, measurement, params)
-    figures['estimator_pure_step_us'] = _per_call_us(
-        lambda: estimator_step(state, measurement, params), 500, 15)
 
     decimator = Decimator(4)
     current, duty = rng.uniform(0, 3, SHAPE), rng.uniform(-1, 1, SHAPE)

@@ -1,6 +1,6 @@
 """The calibration excitation program: open-loop duty steps and rests for every segment.
 
-What offline identification (ted_array_driver/core/identification.py) needs from a recording:
+What offline identification (ted_array_driver/core/identification/) needs from a recording:
 
 * steady-state plateaus at several heating *and* cooling duties, for the static fit (seed
   eq. 5): with heating states alone P and V_S are nearly collinear and b_ss, d_ss cannot be

@@ -6,11 +6,8 @@ The bags are synthesised from the extended eq. 23 with known per-segment paramet
 
 from __future__ import annotations
 
-import contextlib
-import io
 import re
 import shutil
-import signal
 import subprocess
 import sys
 from dataclasses import dataclass
@@ -18,10 +15,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from calibrate_support import SMALL, Run, assert_refused, calibrate
 from calibration_bags import (
     RATE_HZ,
     READINGS,
-    START_NS,
     TEMPERATURES,
     Synthetic,
     messages,
@@ -34,94 +31,16 @@ from rosbags.typesys.store import Typestore
 
 import ted_array_driver
 from ted_array_driver.core.calibration_file import Calibration
-from ted_array_driver.core.errors import CalibrationError
 from ted_array_driver.core.estimation import seed_params
 from ted_array_driver.core.geometry import ArrayShape
 from ted_array_driver.core.identification import FitMethod, PeltierTerm
-from ted_array_driver.io.bags import make_typestore
-from ted_array_driver.tools.calibrate import (
-    ReadingsSeries,
-    ReferenceSeries,
-    align,
-    interpolate_reference,
-    main,
-)
 
 HELPER = Path(__file__).resolve().parents[1] / 'calibration_bags.py'
-SMALL = (2, 8)
 RESTLESS = ((0, 5), (1, 2))
 PNG = b'\x89PNG\r\n\x1a\n'
 Items = list[tuple[str, str, int, bytes]]
 
 
-@dataclass(frozen=True)
-class Run:
-    code: int
-    out: str
-    err: str
-
-
-def calibrate(*args: object) -> Run:
-    """Run the tool in-process as the console script would, capturing its output."""
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        code = main([str(a) for a in args])
-    return Run(code, out.getvalue(), err.getvalue())
-
-
-def assert_refused(run: Run, output: Path, *phrases: str, notes: bool = False) -> str:
-    """Exit 2, one error line naming ``phrases``, no traceback, no output file."""
-    assert run.code == 2, run
-    lines = run.err.strip().splitlines()
-    errors = [line for line in lines if line.startswith('calibrate: error: ')]
-    assert len(errors) == 1, run.err
-    assert notes or lines == errors, run.err
-    assert 'Traceback' not in run.err
-    for phrase in phrases:
-        assert phrase in errors[0], errors[0]
-    assert not output.exists()
-    return errors[0]
-
-
-def cut(path: Path, fraction: float) -> None:
-    data = path.read_bytes()
-    path.write_bytes(data[:int(len(data) * fraction)])
-
-
-# --- fixtures ----------------------------------------------------------------------------------
-
-
-@pytest.fixture(scope='module')
-def store() -> Typestore:
-    return make_typestore()
-
-
-@pytest.fixture(scope='module')
-def full() -> Synthetic:
-    return synthesise((12, 8), seed=0)
-
-
-@pytest.fixture(scope='module')
-def small() -> Synthetic:
-    return synthesise(SMALL, seed=1)
-
-
-@pytest.fixture(scope='module')
-def full_bags(tmp_path_factory: pytest.TempPathFactory, store: Typestore,
-              full: Synthetic) -> dict[str, Path]:
-    items = messages(store, full)
-    root = tmp_path_factory.mktemp('full')
-    return {storage: write_bag(root / storage, storage, store, items)
-            for storage in ('mcap', 'sqlite3')}
-
-
-@pytest.fixture(scope='module')
-def small_bags(tmp_path_factory: pytest.TempPathFactory, store: Typestore,
-               small: Synthetic) -> dict[str, Path]:
-    items = messages(store, small)
-    root = tmp_path_factory.mktemp('small')
-    return {storage: write_bag(root / storage, storage, store, items)
-            for storage in ('mcap', 'sqlite3')}
 
 
 @dataclass(frozen=True)
@@ -454,252 +373,3 @@ def test_the_module_runs_as_a_program_and_refuses_without_a_traceback(tmp_path: 
     assert done.stderr == f'calibrate: error: no bag at {tmp_path / "nowhere"}: no such file ' \
                           'or directory\n'
     assert done.stdout == ''
-
-
-# --- alignment ---------------------------------------------------------------------------------
-
-
-def linear_series(count: int, offset_ns: int = 0, drop: tuple[int, ...] = (),
-                  shape: tuple[int, int] = (1, 2)) -> tuple[ReadingsSeries, ReferenceSeries]:
-    """Readings every 20 ms from cycle 0; a reference T = 20 + slope * t at +offset_ns."""
-    period = 20_000_000
-    stamp = START_NS + np.arange(count, dtype=np.int64) * period
-    slope = np.arange(1, shape[0] * shape[1] + 1, dtype=np.float64).reshape(shape)
-    ones = np.ones((count, *shape))
-    readings = ReadingsSeries(
-        stamp_ns=stamp, cycle=np.arange(count, dtype=np.int64), rate_hz=50.0,
-        shape=ArrayShape(*shape), heat_exchanger_c=np.full(count, 22.0), seebeck_v=0.1 * ones,
-        current_a=2.0 * ones, duty=0.5 * ones, joule_a2=2.0 * ones,
-        valid=np.ones((count, *shape), dtype=bool))
-    keep = np.setdiff1d(np.arange(count), drop)
-    ref_stamp = stamp[keep] + offset_ns
-    seconds = (ref_stamp - START_NS) * 1e-9
-    reference = ReferenceSeries(ref_stamp, 20.0 + slope * seconds[:, None, None])
-    return readings, reference
-
-
-def test_the_reference_is_interpolated_linearly_between_its_two_neighbours() -> None:
-    readings, reference = linear_series(50, offset_ns=7_000_000)
-    values, kept, distance_s = interpolate_reference(readings.stamp_ns, reference, 15_000_000)
-    assert kept.all()
-    seconds = (readings.stamp_ns - START_NS) * 1e-9
-    expected = 20.0 + np.array([[1.0, 2.0]]) * seconds[:, None, None]
-    # The first reading comes 7 ms before the first reference: that value is held.
-    assert_allclose(values[1:], expected[1:], rtol=1e-12)
-    assert_allclose(values[0], 20.0 + np.array([[1.0, 2.0]]) * 0.007)
-    assert_allclose(distance_s[1:], 0.007, rtol=1e-9)   # nearest: 7 ms after (13 ms before)
-
-
-def test_a_constant_stamp_offset_within_the_tolerance_keeps_every_reading() -> None:
-    readings, reference = linear_series(500, offset_ns=12_000_000)
-    recording, stats = align(readings, reference, 0.015)
-    assert (stats.aligned, stats.no_reference, stats.missing_cycles) == (500, 0, 0)
-    assert stats.median_offset_s == pytest.approx(0.008)
-    expected = 20.0 + np.array([[1.0, 2.0]]) * recording.time_s[:, None, None]
-    assert_allclose(recording.reference_c[1:], expected[1:], rtol=1e-12)
-    assert_allclose(recording.peltier_w, 2.0 * 0.5 * 0.1)   # Q = current_a * duty * seebeck_v
-
-
-def test_lost_references_are_bridged_and_readings_too_far_from_one_are_dropped() -> None:
-    readings, reference = linear_series(100, offset_ns=5_000_000, drop=(40, 41, 42))
-    values, kept, _ = interpolate_reference(readings.stamp_ns, reference, 15_000_000)
-    # References at +5 ms of cycles 39 and 43 remain: cycles 40 (15 ms) and 43 (5 ms before)
-    # are within the tolerance and interpolated across the 80 ms gap; 41 and 42 are not.
-    assert_array_equal(np.flatnonzero(~kept), [41, 42])
-    seconds = (readings.stamp_ns - START_NS) * 1e-9
-    expected = 20.0 + np.array([[1.0, 2.0]]) * seconds[:, None, None]
-    assert_allclose(values[kept][1:], expected[kept][1:], rtol=1e-12)
-    recording, stats = align(readings, reference, 0.015)
-    assert (stats.aligned, stats.no_reference) == (98, 2)
-    assert not recording.usable[41:43].any() and recording.usable[43:].all()
-
-
-def test_lost_readings_are_invalid_samples_on_a_uniform_cycle_grid() -> None:
-    readings, reference = linear_series(100)
-    keep = np.setdiff1d(np.arange(100), [10, 11, 50])
-    lossy = ReadingsSeries(*(getattr(readings, f)[keep] if np.ndim(getattr(readings, f)) else
-                             getattr(readings, f) for f in (
-        'stamp_ns', 'cycle', 'rate_hz', 'shape', 'heat_exchanger_c', 'seebeck_v', 'current_a',
-        'duty', 'joule_a2', 'valid')))
-    recording, stats = align(lossy, reference)
-    assert recording.n_samples == 100 and recording.rate_hz == 50.0
-    assert_allclose(np.diff(recording.time_s), 0.02)
-    assert_array_equal(np.flatnonzero(~recording.usable[:, 0, 0]), [10, 11, 50])
-    assert (stats.readings, stats.aligned, stats.missing_cycles) == (97, 97, 3)
-
-
-def test_a_nan_thermocouple_spoils_only_its_own_segment() -> None:
-    readings, reference = linear_series(100, offset_ns=5_000_000)
-    reference.temperature_c[30, 0, 1] = np.nan
-    recording, _ = align(readings, reference)
-    # Reading 30 is 5 ms from the NaN reference and 15 ms from the next: interpolation gives
-    # NaN, the nearest is NaN: that sample of that segment only is unusable.
-    assert_array_equal(np.argwhere(~recording.usable), [[30, 0, 1]])
-
-
-def test_a_cycle_counter_that_goes_back_is_a_restart_and_refused() -> None:
-    readings, reference = linear_series(100)
-    cycle = readings.cycle.copy()
-    cycle[60:] -= 60
-    order = np.argsort(cycle, kind='stable')
-    restarted = ReadingsSeries(
-        readings.stamp_ns[order], cycle[order], 50.0, readings.shape,
-        readings.heat_exchanger_c[order], readings.seebeck_v[order], readings.current_a[order],
-        readings.duty[order], readings.joule_a2[order], readings.valid[order])
-    with pytest.raises(CalibrationError, match='cycle counter goes back .* the driver '
-                                               'restarted during the recording'):
-        align(restarted, reference)
-
-
-def test_a_bag_with_a_stamp_offset_and_lost_messages_still_calibrates(
-        store: Typestore, small: Synthetic, tmp_path: Path) -> None:
-    rng = np.random.default_rng(5)
-    n = small.time_s.shape[0]
-    # 1 % of the readings: scattered losses cost steady-state windows (the identification
-    # needs 2 s without a gap), 3 % would fail segments; references are interpolated across.
-    lost_readings, lost_reference = rng.random(n) < 0.01, rng.random(n) < 0.03
-    items = messages(store, small, reference_offset_ns=6_000_000, drop_readings=lost_readings,
-                     drop_reference=lost_reference)
-    bag = write_bag(tmp_path / 'bag', 'mcap', store, items)
-    run = calibrate(bag, '-o', tmp_path / 'c.yaml')
-    assert run.code == 0, run.err
-    interior = lost_readings[np.flatnonzero(~lost_readings)[0]:np.flatnonzero(~lost_readings)[-1]]
-    assert f'{int(interior.sum())} cycles missing' in run.out
-    loaded = Calibration.load(tmp_path / 'c.yaml', ArrayShape(*SMALL))
-    assert_allclose(loaded.params.b_ss_c_per_v, small.b_ss, rtol=0.005)
-    assert_allclose(loaded.params.d_ss_c_per_a2, small.d_ss, rtol=0.02)
-    assert_allclose(loaded.params.e_ss_c_per_w, small.e_ss, rtol=0.1)
-    assert_allclose(loaded.params.time_constant_s, small.tau_s, rtol=0.03)
-
-
-# --- truncated bags ----------------------------------------------------------------------------
-
-
-def test_a_cut_mcap_file_is_salvaged_up_to_the_cut(
-        full_bags: dict[str, Path], full: Synthetic, tmp_path: Path) -> None:
-    bag = shutil.copytree(full_bags['mcap'], tmp_path / 'bag')
-    cut(storage_file(bag), 0.97)
-    run = calibrate(bag, '-o', tmp_path / 'c.yaml')
-    assert run.code == 0, run.err
-    # The cut may part the last reading from its reference: a note may follow.
-    warning = run.err.splitlines()[0]
-    assert warning.startswith('calibrate: warning: bag truncated: ')
-    assert 'rosbags cannot read it' in warning and 'the file ends before its footer' in warning
-    assert 'Traceback' not in run.err
-    recovered = int(re.search(r'recovered (\d+) messages', warning)[1])
-    assert 0.9 * 2 * full.time_s.size < recovered < 2 * full.time_s.size
-    loaded = Calibration.load(tmp_path / 'c.yaml')
-    assert_allclose(loaded.params.b_ss_c_per_v, full.b_ss, rtol=0.005)
-
-
-def test_a_killed_recording_without_metadata_is_salvaged(
-        full_bags: dict[str, Path], tmp_path: Path) -> None:
-    bag = shutil.copytree(full_bags['mcap'], tmp_path / 'bag')
-    (bag / 'metadata.yaml').unlink()
-    cut(storage_file(bag), 0.97)
-    run = calibrate(bag, '-o', tmp_path / 'c.yaml')
-    assert run.code == 0, run.err
-    assert 'it has no metadata.yaml, so its recording was cut off' in run.err
-    assert 'salvaged' in run.out
-
-
-def test_a_split_recording_without_metadata_is_read_from_all_its_files(
-        store: Typestore, small: Synthetic, tmp_path: Path) -> None:
-    # rosbag2 splits long recordings into bag_0.mcap, bag_1.mcap, ...; here each file holds
-    # one topic, so neither alone has both.
-    items = messages(store, small)
-    split = tmp_path / 'split'
-    split.mkdir()
-    for index, topic in enumerate(('/readings', '/reference_temperature')):
-        part = write_bag(tmp_path / f'part{index}', 'mcap', store,
-                         [m for m in items if m[0] == topic])
-        shutil.copyfile(storage_file(part), split / f'split_{index}.mcap')
-    run = calibrate(split, '-o', tmp_path / 'c.yaml')
-    assert run.code == 0, run.err
-    assert 'split_0.mcap, ' in run.err and 'recovered 13300 messages' in run.err
-
-
-def test_a_killed_recording_without_a_topic_names_the_topics_it_has(
-        store: Typestore, small: Synthetic, tmp_path: Path) -> None:
-    items = [m for m in messages(store, small) if m[0] == '/readings']
-    bag = write_bag(tmp_path / 'bag', 'sqlite3', store, items)
-    (bag / 'metadata.yaml').unlink()
-    assert_refused(calibrate(bag, '-o', tmp_path / 'c.yaml'), tmp_path / 'c.yaml',
-                   'has no topic /reference_temperature (its topics: /readings)')
-
-
-def test_a_bag_cut_inside_its_first_chunk_is_refused_clearly(
-        full_bags: dict[str, Path], tmp_path: Path) -> None:
-    bag = shutil.copytree(full_bags['mcap'], tmp_path / 'bag')
-    cut(storage_file(bag), 0.02)
-    assert_refused(calibrate(bag, '-o', tmp_path / 'c.yaml'), tmp_path / 'c.yaml',
-                   'is truncated or corrupt: no complete message in it')
-
-
-def test_a_bag_cut_too_early_to_calibrate_says_so(
-        full_bags: dict[str, Path], tmp_path: Path) -> None:
-    bag = shutil.copytree(full_bags['mcap'], tmp_path / 'bag')
-    cut(storage_file(bag), 0.3)
-    error = assert_refused(calibrate(bag, '-o', tmp_path / 'c.yaml'), tmp_path / 'c.yaml',
-                           'could not be fitted', 'the bag was cut off: only', notes=True)
-    assert 'no steady-state windows' in error or 'no excitation' in error
-
-
-@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
-def test_a_sigkilled_recording_is_salvaged(tmp_path: Path, storage: str) -> None:
-    bag = tmp_path / 'bag'
-    writer = subprocess.Popen([sys.executable, str(HELPER), str(bag), storage, '2x8', '1'],
-                              stdout=subprocess.PIPE, text=True)
-    try:
-        line = writer.stdout.readline() if writer.stdout else ''
-        assert line.startswith('written '), line
-        writer.send_signal(signal.SIGKILL)
-        writer.wait(timeout=30)
-    finally:
-        if writer.poll() is None:
-            writer.kill()
-            writer.wait()
-    assert not (bag / 'metadata.yaml').exists()
-    run = calibrate(bag, '-o', tmp_path / 'c.yaml')
-    assert run.code == 0, run.err
-    assert 'its recording was cut off' in run.err
-    assert 'recovered 13300 messages' in run.err   # every flushed message
-    assert ('the file ends before its footer' in run.err) == (storage == 'mcap')
-    Calibration.load(tmp_path / 'c.yaml', ArrayShape(*SMALL))
-
-
-HOT_JOURNAL_WRITER = """
-import pathlib, sqlite3, sys, time
-connection = sqlite3.connect(sys.argv[1], isolation_level=None)
-connection.execute('PRAGMA cache_size=1')   # spill pages to the file: a hot journal
-connection.execute('BEGIN')
-for i in range(2000):
-    connection.execute('INSERT INTO messages (topic_id, timestamp, data) VALUES (1, ?, ?)',
-                       (i, b'x' * 2000))
-print('inside the transaction', flush=True)
-time.sleep(600)
-"""
-
-
-def test_a_sqlite3_bag_killed_inside_a_transaction_is_read_without_changing_it(
-        small_bags: dict[str, Path], tmp_path: Path) -> None:
-    bag = shutil.copytree(small_bags['sqlite3'], tmp_path / 'bag')
-    (bag / 'metadata.yaml').unlink()
-    database = storage_file(bag)
-    writer = subprocess.Popen([sys.executable, '-c', HOT_JOURNAL_WRITER, str(database)],
-                              stdout=subprocess.PIPE, text=True)
-    try:
-        assert writer.stdout is not None and writer.stdout.readline().startswith('inside')
-        writer.send_signal(signal.SIGKILL)
-        writer.wait(timeout=30)
-    finally:
-        if writer.poll() is None:
-            writer.kill()
-            writer.wait()
-    journal = database.with_name(database.name + '-journal')
-    before = (database.read_bytes(), journal.read_bytes())
-    run = calibrate(bag, '-o', tmp_path / 'c.yaml')
-    assert run.code == 0, run.err
-    assert 'after rolling back a cut off transaction on a copy' in run.err
-    assert 'recovered 13300 messages' in run.err   # the committed ones, not the cut off 2000
-    assert (database.read_bytes(), journal.read_bytes()) == before   # the bag is untouched

@@ -21,7 +21,6 @@ from ted_array_driver.core.identification import (
     IdentificationOptions,
     PeltierTerm,
     Recording,
-    _trailing_span,
     detect_steady_state,
     fit_dynamic,
     fit_static,
@@ -29,6 +28,7 @@ from ted_array_driver.core.identification import (
     remaining_transient,
     require_fitted,
 )
+from ted_array_driver.core.identification.steady import _trailing_span
 
 RATE_HZ = 50.0
 

@@ -1,0 +1,191 @@
+"""The static fit: b_ss, d_ss, e_ss of eq. 5 with the Peltier term, per segment (seed, sec. 3.1).
+
+Least squares of ``T_ref - T_C = d_ss * P + e_ss * Q + b_ss * V_S`` on the automatically
+detected steady states (:mod:`.steady`), no intercept as in eq. 5, with ``e_ss >= 0``
+(:class:`~.failures.PeltierTerm` says per segment how e_ss was obtained). With
+``IdentificationOptions(peltier_term=False)`` it is the seed's two-regressor eq. 5.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from ted_array_driver.core.arrays import BoolArray, CodeArray, CountArray, FloatArray
+from ted_array_driver.core.errors import CalibrationError
+from ted_array_driver.core.identification.failures import (
+    FitFailure,
+    PeltierTerm,
+    failure_lines,
+    set_reason,
+)
+from ted_array_driver.core.identification.lsq import masked_span, masked_sum, solve_2x2
+from ted_array_driver.core.identification.options import (
+    DEFAULT_OPTIONS,
+    IdentificationOptions,
+)
+from ted_array_driver.core.identification.recording import Recording
+from ted_array_driver.core.identification.steady import detect_steady_state
+
+
+@dataclass(frozen=True, eq=False)
+class StaticFit:
+    """Result of :func:`fit_static`; arrays shape (axes, segments).
+
+    Attributes:
+        b_ss_c_per_v: b_ss, degC/V; NaN where not fitted.
+        d_ss_c_per_a2: d_ss, degC/A^2; NaN where not fitted.
+        e_ss_c_per_w: e_ss, degC/W, >= 0; NaN where not fitted (0 where the Peltier term
+            is off, not separable or constrained: see ``peltier_term``).
+        r2: coefficient of determination of T_ref - T_C on the steady samples.
+        rms_c: RMS residual on the steady samples, degC.
+        samples: steady samples used, int64.
+        windows: steady-state windows, int64.
+        reason: :class:`FitFailure` codes, uint8.
+        peltier_term: :class:`PeltierTerm` codes, uint8: how e_ss was obtained.
+        peltier_separation: 1 - R^2 of Q on P and V_S over the steady samples (NaN where
+            not computed).
+
+    """
+
+    b_ss_c_per_v: FloatArray
+    d_ss_c_per_a2: FloatArray
+    e_ss_c_per_w: FloatArray
+    r2: FloatArray
+    rms_c: FloatArray
+    samples: CountArray
+    windows: CountArray
+    reason: CodeArray
+    peltier_term: CodeArray
+    peltier_separation: FloatArray
+
+    kind = 'static'
+
+    @property
+    def ok(self) -> BoolArray:
+        """Segments fitted."""
+        return np.asarray(self.reason == FitFailure.NONE)
+
+    def failures(self) -> list[str]:
+        """Return one line per segment not fitted, e.g. 'axis 3 segment 5: no steady-state...'."""
+        return failure_lines(self.reason, lambda a, s: f'{int(self.samples[a, s])} steady '
+                             f'samples in {int(self.windows[a, s])} windows')
+
+    def peltier_notes(self) -> list[str]:
+        """Return one line per fitted segment whose e_ss was set to 0 by the fit itself."""
+        lines = []
+        noted = self.ok & np.isin(self.peltier_term,
+                                  [PeltierTerm.NOT_SEPARABLE, PeltierTerm.CONSTRAINED])
+        for axis, segment in np.argwhere(noted):
+            term = PeltierTerm(int(self.peltier_term[axis, segment]))
+            lines.append(f'axis {int(axis)} segment {int(segment)}: {term.description} '
+                         f'(separation {float(self.peltier_separation[axis, segment]):.3g})')
+        return lines
+
+
+def fit_static(recording: Recording,
+               options: IdentificationOptions = DEFAULT_OPTIONS, *,
+               transient_c: npt.ArrayLike | None = None) -> StaticFit:
+    """Fit b_ss, d_ss, e_ss of eq. 5 per segment on the automatically detected steady states.
+
+    Least squares of ``T_ref - T_C = d_ss P + e_ss Q + b_ss V_S`` over each segment's steady
+    samples, under ``e_ss >= 0``; with ``options.peltier_term`` False, of the seed's
+    ``T_ref - T_C = d_ss P + b_ss V_S`` (e_ss = 0).
+
+    P and V_S must be told apart (span and rank checks, else NO_STATIC_EXCITATION) as in the
+    seed's model. Q must be told apart from them as well (span ``min_peltier_span_w`` and
+    ``1 - R^2`` of Q on P, V_S at least ``min_peltier_separation``); where it is not, the
+    segment keeps the seed's two-regressor fit with e_ss = 0 and ``peltier_term`` says
+    NOT_SEPARABLE: eq. 5 without the term is still a sound model (the seed's), whereas an
+    ill-conditioned e_ss would trade d_ss and b_ss against it arbitrarily.
+
+    ``transient_c`` (degC, shape (n, axes, segments)), when given, is added to the reference
+    before the fit: the part of the transient a fitted dynamic model says is still to come
+    (see :func:`remaining_transient`); the steady samples are detected on the recording as
+    it is. Raises CalibrationError when the recording is shorter than one steady-state
+    window; per-segment failures are in the result's ``reason``.
+    """
+    w = options.steady.window_samples(recording.rate_hz)
+    if recording.n_samples < w + 1:
+        raise CalibrationError(
+            f'too little data: {recording.n_samples} samples at {recording.rate_hz:.4g} Hz, '
+            f'a steady-state window alone is {w} samples')
+    steady = detect_steady_state(recording, options.steady)
+    mask = steady.mask
+    y = recording.reference_c - recording.heat_exchanger_c[:, None, None]
+    if transient_c is not None:
+        transient = np.asarray(transient_c, dtype=np.float64)
+        if transient.shape != y.shape:
+            raise CalibrationError(f'transient_c must have shape {y.shape}, got '
+                                   f'{transient.shape}')
+        y = y + transient
+    joule, peltier, seebeck = recording.joule_a2, recording.peltier_w, recording.seebeck_v
+    g_pp = masked_sum(mask, joule, joule)
+    g_pv = masked_sum(mask, joule, seebeck)
+    g_vv = masked_sum(mask, seebeck, seebeck)
+    h_p, h_v = masked_sum(mask, joule, y), masked_sum(mask, seebeck, y)
+    # The seed's two-regressor fit: the answer where e_ss = 0, and the base of the three.
+    d_ss, b_ss, rank_deficient = solve_2x2(g_pp, g_pv, g_vv, h_p, h_v, options.rank_tolerance)
+    e_ss = np.zeros(recording.shape)
+    term = np.full(recording.shape, PeltierTerm.OFF, dtype=np.uint8)
+    separation = np.full(recording.shape, np.nan)
+    too_negative = np.zeros(recording.shape, dtype=np.bool_)
+    if options.peltier_term:
+        # Block elimination of the 3x3 normal equations: with w = G_PV^-1 g_Q, the Schur
+        # complement s = g_QQ - g_Q . w is the part of Q's square that P and V_S do not
+        # explain; s / g_QQ = 1 - R^2 of Q on P and V_S.
+        g_pq = masked_sum(mask, joule, peltier)
+        g_vq = masked_sum(mask, seebeck, peltier)
+        g_qq = masked_sum(mask, peltier, peltier)
+        h_q = masked_sum(mask, peltier, y)
+        w_p, w_v, _ = solve_2x2(g_pp, g_pv, g_vv, g_pq, g_vq, options.rank_tolerance)
+        with np.errstate(invalid='ignore', divide='ignore'):
+            schur = g_qq - (g_pq * w_p + g_vq * w_v)
+            separation = np.where(g_qq > 0.0, schur / g_qq, 0.0)
+            separable = ((separation >= options.min_peltier_separation)
+                         & (masked_span(mask, peltier) >= options.min_peltier_span_w))
+            e_free = np.where(separable, (h_q - (g_pq * d_ss + g_vq * b_ss))
+                              / np.where(separable, schur, 1.0), 0.0)
+        separation = np.where(np.isfinite(separation), separation, np.nan)
+        tolerance = options.peltier_negative_tolerance_c_per_w
+        fitted = separable & (e_free >= 0.0)
+        constrained = separable & (e_free < 0.0) & (e_free >= -tolerance)
+        too_negative = separable & (e_free < -tolerance)
+        # Where e_ss < 0 the constrained optimum is on the bound: the two-regressor fit.
+        d_ss = np.where(fitted, d_ss - w_p * e_free, d_ss)
+        b_ss = np.where(fitted, b_ss - w_v * e_free, b_ss)
+        e_ss = np.where(fitted, e_free, 0.0)
+        term = np.select([fitted | too_negative, constrained], [PeltierTerm.FITTED,
+                         PeltierTerm.CONSTRAINED], PeltierTerm.NOT_SEPARABLE).astype(np.uint8)
+
+    count = steady.samples
+    with np.errstate(invalid='ignore', divide='ignore'):
+        residual = y - d_ss * joule - e_ss * peltier - b_ss * seebeck
+        sse = masked_sum(mask, residual, residual)
+        mean = masked_sum(mask, y) / count
+        centred = y - mean
+        sst = masked_sum(mask, centred, centred)
+        rms_c = np.sqrt(sse / count)
+        r2 = 1.0 - sse / sst
+
+    reason = np.zeros(recording.shape, dtype=np.uint8)
+    set_reason(reason, ~recording.usable.any(axis=0), FitFailure.NO_VALID_SAMPLES)
+    set_reason(reason, steady.windows == 0, FitFailure.NO_STEADY_STATE)
+    set_reason(reason, count < options.min_static_samples, FitFailure.TOO_FEW_SAMPLES)
+    poorly_spread = ((masked_span(mask, joule) < options.min_joule_span_a2)
+                     | (masked_span(mask, seebeck) < options.min_seebeck_span_v))
+    set_reason(reason, poorly_spread | rank_deficient, FitFailure.NO_STATIC_EXCITATION)
+    set_reason(reason, ~(np.isfinite(b_ss) & np.isfinite(d_ss) & np.isfinite(e_ss)),
+                FitFailure.NOT_FINITE)
+    with np.errstate(invalid='ignore'):
+        set_reason(reason, (b_ss <= 0.0) | (d_ss < 0.0), FitFailure.OUT_OF_RANGE)
+    set_reason(reason, too_negative, FitFailure.PELTIER_NEGATIVE)
+    failed = reason != FitFailure.NONE
+    return StaticFit(
+        b_ss_c_per_v=np.where(failed, np.nan, b_ss), d_ss_c_per_a2=np.where(failed, np.nan, d_ss),
+        e_ss_c_per_w=np.where(failed, np.nan, e_ss),
+        r2=np.where(count > 0, r2, np.nan), rms_c=np.where(count > 0, rms_c, np.nan),
+        samples=count, windows=steady.windows, reason=reason, peltier_term=term,
+        peltier_separation=np.where(count > 0, separation, np.nan))
