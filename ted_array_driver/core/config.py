@@ -17,6 +17,7 @@ import yaml
 
 from ted_array_driver.core.control import ControlParams
 from ted_array_driver.core.errors import ConfigError
+from ted_array_driver.core.protocol import BOARD_MAX_DUTY
 from ted_array_driver.core.safety import SafetyLimits
 from ted_array_driver.core.segments import SegmentParams, Strategy
 
@@ -182,9 +183,10 @@ DRIVER_PARAMS: tuple[ParamSpec, ...] = (
               maximum=10.0),
     ParamSpec('ki_per_c_s', 'float', "integral gain, duty per degC s; 0 = the seed's "
               'proportional law', minimum=0.0, maximum=10.0),
-    ParamSpec('heat_duty_limit', 'float', 'largest heating duty', minimum=0.0, maximum=0.9),
+    ParamSpec('heat_duty_limit', 'float', 'largest heating duty', minimum=0.0,
+              maximum=BOARD_MAX_DUTY),
     ParamSpec('cool_duty_limit', 'float', 'largest cooling duty (magnitude)', minimum=0.0,
-              maximum=0.9),
+              maximum=BOARD_MAX_DUTY),
     ParamSpec('max_temp_c', 'float', 'no heating of a segment at or above this temperature, '
               'degC', minimum=40.0, maximum=150.0),
     ParamSpec('min_temp_c', 'float', 'no cooling of a segment at or below this temperature, '

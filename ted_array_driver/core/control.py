@@ -20,14 +20,10 @@ import numpy as np
 import numpy.typing as npt
 
 from ted_array_driver.core.errors import ConfigError
+from ted_array_driver.core.protocol.spec import BOARD_MAX_DUTY
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
-
-#: Largest duty a board applies: the rest of the 5 ms period is left undriven for the
-#: Seebeck sample (docs/protocol.md). Limits above it are meaningless.
-HARDWARE_MAX_DUTY = 0.9
-
 
 @dataclass(frozen=True)
 class ControlParams:
@@ -35,8 +31,8 @@ class ControlParams:
 
     kp_per_c: proportional gain, duty per degC of error (seed: proportional only).
     ki_per_c_s: integral gain, duty per degC per second; 0 disables integral action.
-    heat_duty_limit: largest heating duty, 0..HARDWARE_MAX_DUTY.
-    cool_duty_limit: largest cooling duty (magnitude), 0..HARDWARE_MAX_DUTY.
+    heat_duty_limit: largest heating duty, 0..BOARD_MAX_DUTY.
+    cool_duty_limit: largest cooling duty (magnitude), 0..BOARD_MAX_DUTY.
     """
 
     kp_per_c: float = 0.08
@@ -50,9 +46,9 @@ class ControlParams:
             if not math.isfinite(value) or value < 0.0:
                 raise ConfigError(f'{name} must be finite and >= 0, got {value}')
         for name in ('heat_duty_limit', 'cool_duty_limit'):
-            if getattr(self, name) > HARDWARE_MAX_DUTY:
+            if getattr(self, name) > BOARD_MAX_DUTY:
                 raise ConfigError(
-                    f"{name} must be at most {HARDWARE_MAX_DUTY} (the boards' maximum duty)")
+                    f"{name} must be at most {BOARD_MAX_DUTY} (the boards' maximum duty)")
 
 
 class TemperatureController:

@@ -27,6 +27,7 @@ import numpy.typing as npt
 
 from ted_array_driver.core.errors import ConfigError
 from ted_array_driver.core.geometry import ArrayShape
+from ted_array_driver.core.protocol import BOARD_MAX_DUTY
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -61,8 +62,9 @@ class ExcitationParams:
         if not 0.0 < self.hold_s[0] <= self.hold_s[1]:
             raise ConfigError(f'hold_s must be an increasing positive range, got {self.hold_s}')
         levels = (*self.heat_levels, *self.cool_levels, *self.transient_duty)
-        if any(abs(v) > 0.9 for v in levels):
-            raise ConfigError("excitation duties must lie within the boards' range -0.9..0.9")
+        if any(abs(v) > BOARD_MAX_DUTY for v in levels):
+            raise ConfigError("excitation duties must lie within the boards' range "
+                              f'-{BOARD_MAX_DUTY:g}..{BOARD_MAX_DUTY:g}')
         if not self.heat_levels or not self.cool_levels:
             raise ConfigError('the static fit needs heating and cooling plateaus')
 

@@ -23,8 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from ted_array_driver.core.control import HARDWARE_MAX_DUTY
 from ted_array_driver.core.errors import ConfigError
+from ted_array_driver.core.protocol import BOARD_MAX_DUTY
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -40,7 +40,7 @@ class SafetyLimits:
 
     max_temp_c: no heating at or above this temperature (default 110 degC).
     min_temp_c: no cooling at or below this temperature.
-    heat_duty_limit, cool_duty_limit: duty magnitude limits, at most HARDWARE_MAX_DUTY.
+    heat_duty_limit, cool_duty_limit: duty magnitude limits, at most BOARD_MAX_DUTY.
     """
 
     max_temp_c: float = 110.0
@@ -57,8 +57,8 @@ class SafetyLimits:
             raise ConfigError(f'need {lo} < min_temp_c < max_temp_c < {hi} degC, got '
                               f'{self.min_temp_c}, {self.max_temp_c}')
         for name in ('heat_duty_limit', 'cool_duty_limit'):
-            if not 0.0 <= getattr(self, name) <= HARDWARE_MAX_DUTY:
-                raise ConfigError(f'{name} must be in 0..{HARDWARE_MAX_DUTY}')
+            if not 0.0 <= getattr(self, name) <= BOARD_MAX_DUTY:
+                raise ConfigError(f'{name} must be in 0..{BOARD_MAX_DUTY}')
 
 
 def implausible(temp_c: FloatArray) -> BoolArray:

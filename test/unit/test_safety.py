@@ -8,8 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from ted_array_driver.core.control import HARDWARE_MAX_DUTY
 from ted_array_driver.core.errors import ConfigError
+from ted_array_driver.core.protocol import BOARD_MAX_DUTY
 from ted_array_driver.core.safety import SafetyLimits, implausible, limit_duty
 
 SHAPE = (3, 4)
@@ -69,7 +69,7 @@ def test_implausible_temperatures_are_flagged() -> None:
 
 
 @pytest.mark.parametrize('kwargs', [dict(max_temp_c=200.0), dict(min_temp_c=120.0),
-                                    dict(heat_duty_limit=HARDWARE_MAX_DUTY + 0.01),
+                                    dict(heat_duty_limit=BOARD_MAX_DUTY + 0.01),
                                     dict(max_temp_c=float('nan'))])
 def test_invalid_limits_are_rejected(kwargs) -> None:
     with pytest.raises(ConfigError):
