@@ -41,7 +41,7 @@ def write_excitation_bag(path: Path, storage: str = 'mcap', seed: int = 0) -> fl
     """Run the standard excitation in the loopback and write it as a bag; return seconds."""
     from rosbags.rosbag2 import StoragePlugin, Writer
 
-    from ted_array_driver.io.bags import make_typestore
+    from ted_array_driver.io.typestore import make_typestore
     from ted_array_sim.experiments.calibration_loop import REFERENCE_NOISE_C, excite
     from ted_array_sim.loopback import Loopback
 

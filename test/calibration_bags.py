@@ -232,7 +232,8 @@ def storage_file(bag: Path) -> Path:
 
 def _write_and_wait(path: str, storage: str, shape: str, seed: str) -> None:
     """Write a synthetic bag through BagWriterThread, flush it, then wait to be killed."""
-    from ted_array_driver.io.bags import BagWriterThread, TopicSpec, make_typestore
+    from ted_array_driver.io.bags import BagWriterThread, TopicSpec
+    from ted_array_driver.io.typestore import make_typestore
 
     store = make_typestore()
     axes, segments = (int(x) for x in shape.split('x'))

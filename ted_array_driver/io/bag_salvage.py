@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from ted_array_driver.core.errors import BagError
-from ted_array_driver.io.bags import make_typestore
+from ted_array_driver.io.typestore import make_typestore, typestore_from_definition
 
 _MCAP_MAGIC = b'\x89MCAP0\r\n'
 _SQLITE_MAGIC = b'SQLite format 3\x00'
@@ -85,14 +85,9 @@ class _Types:
     def define(self, msgtype: str, encoding: str, text: str) -> None:
         if msgtype in self._stores or encoding != 'ros2msg' or not text.strip():
             return
-        from rosbags.typesys import Stores, TypesysError, get_types_from_msg, get_typestore
-
-        store = get_typestore(Stores.EMPTY)
-        try:
-            store.register(get_types_from_msg(text, msgtype))
-        except (TypesysError, ValueError, KeyError):
-            return   # the installed definition is the fallback
-        self._stores[msgtype] = store
+        store = typestore_from_definition(msgtype, text)
+        if store is not None:    # else the installed definition is the fallback
+            self._stores[msgtype] = store
 
     def decode(self, data: bytes | memoryview, msgtype: str) -> Any:
         store = self._stores.get(msgtype)

@@ -74,9 +74,8 @@ from ted_array_driver.io.bags import (
     Storage,
     TopicSpec,
     WriteSummary,
-    add_message_types,
-    jazzy_typestore,
 )
+from ted_array_driver.io.typestore import add_message_types, jazzy_typestore
 from ted_array_driver.tools.cli import (
     EXIT_FAILED,
     EXIT_INTERRUPTED,

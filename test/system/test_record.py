@@ -16,7 +16,9 @@ from mcap.reader import NonSeekingReader, make_reader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from support import REPO, Finished, Proc, wait_for
 
-from ted_array_driver.io.bags import BagError, make_typestore, read_messages
+from ted_array_driver.core.errors import BagError
+from ted_array_driver.io.bags import read_messages
+from ted_array_driver.io.typestore import make_typestore
 
 pytestmark = pytest.mark.system
 

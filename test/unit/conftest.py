@@ -9,7 +9,7 @@ from calibrate_support import SMALL
 from calibration_bags import Synthetic, messages, synthesise, write_bag
 from rosbags.typesys.store import Typestore
 
-from ted_array_driver.io.bags import make_typestore
+from ted_array_driver.io.typestore import make_typestore
 
 
 @pytest.fixture(scope='session')

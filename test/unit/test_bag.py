@@ -15,15 +15,13 @@ from mcap.reader import NonSeekingReader
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys.store import Typestore
 
-from ted_array_driver.io.bags import (
-    BagError,
-    BagWriterThread,
-    TopicSpec,
+from ted_array_driver.core.errors import BagError
+from ted_array_driver.io.bags import BagWriterThread, TopicSpec, read_messages
+from ted_array_driver.io.typestore import (
     add_message_types,
     jazzy_typestore,
     make_typestore,
     message_definition,
-    read_messages,
 )
 
 READINGS = 'ted_array_msgs/msg/BoardReadings'
