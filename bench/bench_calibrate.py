@@ -116,13 +116,3 @@ def run(runs: int = RUNS) -> dict[str, float]:
         'calibrate_with_report_seconds_per_recorded_minute': statistics.median(report) / minutes,
         'calibrate_recorded_minutes': minutes,
     }
-
-
-def main() -> int:
-    for key, value in sorted(run().items()):
-        print(f'{key}  {value:.6g}')
-    return 0
-
-
-if __name__ == '__main__':
-    sys.exit(main())

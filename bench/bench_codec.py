@@ -17,6 +17,8 @@ import statistics
 import time
 from collections.abc import Callable
 
+from can import Message
+
 from ted_array_driver.core.protocol import (
     BoardReport,
     BoardStatus,
@@ -62,23 +64,19 @@ def run() -> dict[str, float]:
     frames = [m for r in reports for m in classic.encode_report(r)]
     fd_frames = [m for r in reports for m in fd.encode_report(r)]
 
-    def decode_all() -> None:
-        decode = classic.decode
-        for _ in range(REPEATS):
-            for msg in frames:
-                decode(msg)
+    def decoding(codec: Codec, messages: list[Message]) -> Callable[[], None]:
+        def decode_all() -> None:
+            decode = codec.decode
+            for _ in range(REPEATS):
+                for msg in messages:
+                    decode(msg)
+        return decode_all
 
     def encode_all() -> None:
         encode = classic.encode_report
         for _ in range(REPEATS // 4):
             for report in reports:
                 encode(report)
-
-    def decode_fd() -> None:
-        decode = fd.decode
-        for _ in range(REPEATS):
-            for msg in fd_frames:
-                decode(msg)
 
     def decode_assemble() -> None:
         assembler = ReportAssembler(12)
@@ -91,9 +89,10 @@ def run() -> dict[str, float]:
 
     n = len(frames)
     return {
-        'codec_decode_frames_per_s': _rate(REPEATS * n, decode_all),
+        'codec_decode_frames_per_s': _rate(REPEATS * n, decoding(classic, frames)),
         'codec_encode_frames_per_s': _rate(REPEATS // 4 * n, encode_all),
-        'codec_decode_fd_frames_per_s': _rate(REPEATS * len(fd_frames), decode_fd),
+        'codec_decode_fd_frames_per_s': _rate(REPEATS * len(fd_frames),
+                                              decoding(fd, fd_frames)),
         'codec_decode_assemble_frames_per_s': _rate(REPEATS * n, decode_assemble),
         'bus_load_classic_50hz_pct': 100.0 * bus_load(12, 50.0, Profile.CLASSIC).fraction,
         'bus_load_fd_200hz_pct': 100.0 * bus_load(12, 200.0, Profile.FD).fraction,

@@ -26,8 +26,6 @@ Run: ``python -m bench bench_control`` (one to two minutes).
 
 from __future__ import annotations
 
-import sys
-
 import numpy as np
 
 from ted_array_sim.experiments.flips import compare_strategies, flip_table
@@ -61,13 +59,3 @@ def run() -> dict[str, float]:
         'tracking_mean_error_dynamic_pi_c': m['dynamic PI'].mean_error_c,
         'tracking_overshoot_dynamic_pi_c': m['dynamic PI'].max_overshoot_c,
     }
-
-
-def main() -> int:
-    for key, value in sorted(run().items()):
-        print(f'{key}  {value:.6g}')
-    return 0
-
-
-if __name__ == '__main__':
-    sys.exit(main())

@@ -44,8 +44,3 @@ def run() -> dict[str, float]:
         'plant_realtime_factor': Plant.PWM_PERIOD_S / step_s,
         'plant_construct_ms': statistics.median(construct_s) * 1e3,
     }
-
-
-if __name__ == '__main__':
-    for name, value in run().items():
-        print(f'{name}: {value:.4g}')

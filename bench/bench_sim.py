@@ -100,8 +100,3 @@ def run() -> dict[str, float]:
         'sim_realtime_factor_fd': period_s / fd_s,
         'sim_step_fd_us': fd_s * 1e6,
     }
-
-
-if __name__ == '__main__':
-    for name, value in run().items():
-        print(f'{name}: {value:.4g}')

@@ -49,8 +49,3 @@ def run() -> dict[str, float]:
         'soak_bag_messages': float(sum(t.count for t in result.bag.values())),
         'soak_driver_cpu_pct': result.driver_cpu_pct,
     }
-
-
-if __name__ == '__main__':
-    for key, value in run().items():
-        print(f'{key} {value:.6g}')

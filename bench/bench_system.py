@@ -203,8 +203,3 @@ def run() -> dict[str, float]:
     figures.update(flood())
     figures.update(flood_unfiltered())
     return figures
-
-
-if __name__ == '__main__':
-    for key, value in run().items():
-        print(f'{key} {value:.6g}')

@@ -14,7 +14,8 @@ if [ -f "$_ted_root/install/setup.sh" ]; then
     # shellcheck disable=SC1091
     COLCON_CURRENT_PREFIX="$_ted_root/install" . "$_ted_root/install/setup.sh"
 fi
-# Never let DDS discovery multicast off this machine (ENVIRONMENT.md).
+# Never let DDS discovery multicast off this machine (README, Quick start: the tests, the demo
+# and the benchmarks talk on loopback only).
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export TED_ARRAY_ROOT="$_ted_root"
 unset _ted_root

@@ -2,7 +2,8 @@
 
 The ros-jazzy-* wheels were built in a manylinux image and their exported CMake targets
 hard-code that image's interpreter paths, so `rosidl_generate_interfaces` fails at CMake's
-generate step ("includes non-existent path"). See ENVIRONMENT.md, pitfall 2. Idempotent.
+generate step ("includes non-existent path"); README, Quick start, says where `make setup`
+runs it. Idempotent.
 """
 
 from __future__ import annotations

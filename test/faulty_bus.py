@@ -64,17 +64,40 @@ def _from_os_error(what: str, code: int) -> can.CanError:
     return exc
 
 
+class _Injection:
+    """One kind of failure: what to raise, every how many calls, how many times left."""
+
+    def __init__(self) -> None:
+        self.fault: SendFault | None = None
+        self.budget: int | None = None          # None: until cleared
+        self.every = 1                           # fail every n-th call
+        self.calls = 0
+
+    def set(self, fault: SendFault | None, count: int | None = None, every: int = 1) -> None:
+        self.fault, self.budget, self.every, self.calls = fault, count, every, 0
+
+    def take(self) -> can.CanError | None:
+        """Count one call; return the failure it meets, or None."""
+        if self.fault is None:
+            return None
+        self.calls += 1
+        if self.calls % self.every:
+            return None
+        if self.budget is not None:
+            if self.budget <= 0:
+                self.fault = None
+                return None
+            self.budget -= 1
+        return self.fault()
+
+
 class BusFaults:
     """What the buses of one factory do wrong, and counts of what they did (thread-safe)."""
 
     def __init__(self) -> None:
         self._lock = threading.Lock()
-        self._send_fault: SendFault | None = None
-        self._send_budget: int | None = None      # None: until cleared
-        self._recv_fault: SendFault | None = None
-        self._recv_budget: int | None = None
-        self._recv_every = 0                      # fail every n-th receive call
-        self._recv_calls = 0
+        self._send = _Injection()
+        self._recv = _Injection()
         self.broken_generation = -1               # this bus generation fails every recv
         self.sends = 0
         self.failed_sends = 0
@@ -85,14 +108,13 @@ class BusFaults:
     def fail_sends(self, fault: SendFault, count: int | None = None) -> None:
         """Fail the next ``count`` sends (None: every send until :meth:`clear`)."""
         with self._lock:
-            self._send_fault, self._send_budget = fault, count
+            self._send.set(fault, count)
 
     def fail_receives(self, fault: SendFault, count: int | None = None,
                       every: int = 1) -> None:
         """Fail every ``every``-th receive call, ``count`` times (None: until cleared)."""
         with self._lock:
-            self._recv_fault, self._recv_budget, self._recv_every = fault, count, every
-            self._recv_calls = 0
+            self._recv.set(fault, count, every)
 
     def break_receive_until_reopen(self) -> None:
         """Make the bus open now fail every receive; the next bus opened works."""
@@ -101,39 +123,23 @@ class BusFaults:
 
     def clear(self) -> None:
         with self._lock:
-            self._send_fault = self._recv_fault = None
+            self._send.set(None)
+            self._recv.set(None)
             self.broken_generation = -1
 
     def on_send(self) -> can.CanError | None:
         with self._lock:
             self.sends += 1
-            if self._send_fault is None:
-                return None
-            if self._send_budget is not None:
-                if self._send_budget <= 0:
-                    self._send_fault = None
-                    return None
-                self._send_budget -= 1
-            self.failed_sends += 1
-            return self._send_fault()
+            error = self._send.take()
+            self.failed_sends += error is not None
+            return error
 
     def on_recv(self, generation: int) -> can.CanError | None:
         with self._lock:
-            if generation == self.broken_generation:
-                self.failed_recvs += 1
-                return receive_failed()
-            if self._recv_fault is None:
-                return None
-            self._recv_calls += 1
-            if self._recv_calls % self._recv_every:
-                return None
-            if self._recv_budget is not None:
-                if self._recv_budget <= 0:
-                    self._recv_fault = None
-                    return None
-                self._recv_budget -= 1
-            self.failed_recvs += 1
-            return self._recv_fault()
+            error = receive_failed() if generation == self.broken_generation else (
+                self._recv.take())
+            self.failed_recvs += error is not None
+            return error
 
 
 class FaultyBus(can.BusABC):

@@ -52,7 +52,7 @@ def executable(name: str) -> str:
 
 
 @dataclass
-class Recording:
+class DemoLog:
     """What the demo saw: states and truths with their receive times."""
 
     state_t: list[float] = field(default_factory=list)
@@ -71,7 +71,7 @@ class HandController(Node):
 
     def __init__(self) -> None:
         super().__init__('demo_hand_controller')
-        self.rec = Recording()
+        self.rec = DemoLog()
         self.latest: ArrayState | None = None
         self.t0 = time.monotonic()
         self.wall0 = time.time()
@@ -173,7 +173,7 @@ def run_script(node: HandController, view: LiveView, step_timeout_s: float,
     return results
 
 
-def flip_times(rec: Recording) -> list[float]:
+def flip_times(rec: DemoLog) -> list[float]:
     """Seconds from a segment's goal change until its phase (estimated) reached it.
 
     A segment wanted hot is HEATING or HOT, wanted cold COOLING or COLD; a FAULT sample
@@ -197,7 +197,7 @@ def flip_times(rec: Recording) -> list[float]:
     return out
 
 
-def truth_at(rec: Recording, times: npt.ArrayLike) -> npt.NDArray[np.float64]:
+def truth_at(rec: DemoLog, times: npt.ArrayLike) -> npt.NDArray[np.float64]:
     """Return the sim's truth interpolated at ``times`` (s since the demo started)."""
     tt = np.asarray(rec.truth_t)
     truth = np.stack(rec.truth).astype(np.float64)
@@ -207,7 +207,7 @@ def truth_at(rec: Recording, times: npt.ArrayLike) -> npt.NDArray[np.float64]:
     return np.asarray((1.0 - w) * truth[k - 1] + w * truth[k], dtype=np.float64)
 
 
-def errors(rec: Recording) -> tuple[float, float, float]:
+def errors(rec: DemoLog) -> tuple[float, float, float]:
     """Estimate RMS and max error against the truth, and the mean tracking error, degC."""
     if len(rec.truth_t) < 2 or not rec.state_t:
         return math.nan, math.nan, math.nan
@@ -223,7 +223,7 @@ def errors(rec: Recording) -> tuple[float, float, float]:
             float(np.mean(track)) if track.size else math.nan)
 
 
-def plot(rec: Recording, path: pathlib.Path) -> None:
+def plot(rec: DemoLog, path: pathlib.Path) -> None:
     """Write the demo's figure: a tendon's segments, every tendon's count, the errors."""
     import matplotlib
     matplotlib.use('Agg')

@@ -256,7 +256,7 @@ def format_summary(summary: WriteSummary) -> str:
     return '\n'.join(lines)
 
 
-class Recorder(Node):
+class RecordNode(Node):
     """The recording node: discovery of the topics, raw subscriptions into a bag writer."""
 
     def __init__(self, **kwargs: Any) -> None:
@@ -405,7 +405,7 @@ def _record(options: Options, ros_argv: list[str], stop: threading.Event,
     # installed .msg files once the publishers have told which types they are.
     store = jazzy_typestore()
     rclpy.init(args=ros_argv, signal_handler_options=SignalHandlerOptions.NO)
-    node = Recorder()
+    node = RecordNode()
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
@@ -456,7 +456,7 @@ def _record(options: Options, ros_argv: list[str], stop: threading.Event,
         try_shutdown()
 
 
-def _spin(executor: SingleThreadedExecutor, node: Recorder, sink: BagWriterThread,
+def _spin(executor: SingleThreadedExecutor, node: RecordNode, sink: BagWriterThread,
           stop: threading.Event) -> None:
     last_dropped = 0
     while not stop.is_set() and sink.failure is None:

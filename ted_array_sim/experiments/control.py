@@ -141,20 +141,17 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == 'flips':
         comparison = compare_strategies(args.axes, settle_s=args.settle_s, step_s=args.step_s)
         text = flip_table(comparison)
-        atomic_write_text(out / 'flips.txt', text + '\n')
         plot_flips(comparison, out / 'flips.png')
-        print(text)
-        print(f'wrote {out / "flips.txt"}, {out / "flips.png"}')
-        return 0
-    result = fig10(ki_per_c_s=args.ki, pi_rows=('reference', 'dynamic'),
-                   segment=(args.segment[0], args.segment[1]), duration_s=args.duration_s)
-    text = fig10_table(result)
-    atomic_write_text(out / 'fig10.txt', text + '\n')
-    plot_fig10(result, out / 'fig10.png')
+    else:
+        result = fig10(ki_per_c_s=args.ki, pi_rows=('reference', 'dynamic'),
+                       segment=(args.segment[0], args.segment[1]), duration_s=args.duration_s)
+        text = fig10_table(result)
+        plot_fig10(result, out / 'fig10.png')
+    table = out / f'{args.command}.txt'
+    atomic_write_text(table, text + '\n')
     print(text)
-    print(f'wrote {out / "fig10.txt"}, {out / "fig10.png"}')
+    print(f'wrote {table}, {out / args.command}.png')
     return 0
-
 
 if __name__ == '__main__':
     import sys

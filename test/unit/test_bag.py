@@ -16,7 +16,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys.store import Typestore
 
 from ted_array_driver.core.errors import BagError
-from ted_array_driver.io.bags import BagWriterThread, TopicSpec, read_messages
+from ted_array_driver.io.bags import BagWriterThread, Storage, TopicSpec, read_messages
 from ted_array_driver.io.typestore import (
     add_message_types,
     jazzy_typestore,
@@ -300,24 +300,31 @@ def test_the_writer_thread_refuses_an_unknown_storage(store: Typestore, tmp_path
         BagWriterThread(tmp_path / 'bag', 'zip', specs(), store)
 
 
-def killed_copy(sink: BagWriterThread, tmp_path: Path) -> Path:
-    """What a SIGKILL would leave now: the files as they are on disk, no close."""
+def killed_recording(store: Typestore, tmp_path: Path, storage: Storage) -> Path:
+    """Record 25 messages, then copy what a SIGKILL would leave now: the files, no close.
+
+    Index 0 (/readings) gets BoardReadings in an mcap bag, index 1 (/temperature)
+    SegmentTemperatures in a sqlite3 one; the copy is refused as an incomplete bag.
+    """
+    sink = BagWriterThread(tmp_path / 'bag', storage, specs(), store)
+    sink.start()
+    index, make, msgtype = ((0, board_readings, READINGS) if storage == 'mcap' else
+                            (1, segment_temperatures, TEMPERATURES))
+    for i in range(25):
+        sink.put(index, 10**12 + i, store.serialize_cdr(make(store, i), msgtype))
     assert sink.sync(timeout_s=30.0)
     copy = tmp_path / 'killed'
     shutil.copytree(sink.path, copy)
+    sink.close()
+    suffix = '.mcap' if storage == 'mcap' else '.db3'
+    with pytest.raises(BagError, match=f'is incomplete: it has bag{suffix} but no metadata'):
+        list(read_messages(copy))
     return copy
 
 
 def test_a_killed_mcap_recording_keeps_the_flushed_messages(
         store: Typestore, tmp_path: Path) -> None:
-    sink = BagWriterThread(tmp_path / 'bag', 'mcap', specs(), store)
-    sink.start()
-    for i in range(25):
-        sink.put(0, 10**12 + i, store.serialize_cdr(board_readings(store, i), READINGS))
-    killed = killed_copy(sink, tmp_path)
-    sink.close()
-    with pytest.raises(BagError, match='is incomplete: it has bag.mcap but no metadata.yaml'):
-        list(read_messages(killed, ['readings']))
+    killed = killed_recording(store, tmp_path, 'mcap')
     # No summary, no footer: the mcap library's streaming reader gets every flushed message,
     # with its schema, then meets the end of the file where the footer should be.
     cycles = []
@@ -332,14 +339,7 @@ def test_a_killed_mcap_recording_keeps_the_flushed_messages(
 
 def test_a_killed_sqlite3_recording_keeps_the_committed_messages(
         store: Typestore, tmp_path: Path) -> None:
-    sink = BagWriterThread(tmp_path / 'bag', 'sqlite3', specs(), store)
-    sink.start()
-    for i in range(25):
-        sink.put(1, 10**12 + i, store.serialize_cdr(segment_temperatures(store, i), TEMPERATURES))
-    killed = killed_copy(sink, tmp_path)
-    sink.close()
-    with pytest.raises(BagError, match='is incomplete'):
-        list(read_messages(killed))
+    killed = killed_recording(store, tmp_path, 'sqlite3')
     with sqlite3.connect(killed / 'bag.db3') as db:
         topics = db.execute('SELECT name, type FROM topics ORDER BY id').fetchall()
         rows = db.execute('SELECT topic_id, data FROM messages ORDER BY id').fetchall()

@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from collections.abc import Iterable
 
-from ted_array_driver.core.protocol.bus_load import bus_load
+from ted_array_driver.core.protocol.bus_budget import bus_load
 from ted_array_driver.core.protocol.spec import Profile
 
 

@@ -30,6 +30,10 @@ from ted_array_driver.core.protocol.values import (
     new_value,
 )
 
+__all__ = [
+    'AssemblerCounts', 'ReportAssembler',
+]
+
 #: Report part (bit of ``BoardReport.parts``) of a SEEBECK / DRIVE frame by its first TED.
 _SEEBECK_PART = {first: layout.base_id - REPORT_ID for layout, first, _n in SEEBECK_FRAMES}
 _DRIVE_PART = {first: layout.base_id - REPORT_ID for layout, first, _n in DRIVE_FRAMES}
@@ -139,11 +143,7 @@ class ReportAssembler:
         else:
             raise TypeError(f'not a report frame: {type(frame).__name__}')
         axis = frame.axis
-        if not 0 <= axis < self.axes:
-            raise ProtocolError(f'frame of board {axis}, which is not configured '
-                                f'(axes={self.axes})')
-        board = self._boards[axis]
-        self._expire(board, time_s)
+        board = self._board(axis, time_s, 'frame')
         counter = frame.counter
         slots = board.slots
         slot = slots.get(counter)
@@ -248,7 +248,12 @@ class ReportAssembler:
         self._oldest_s = oldest
         return out
 
-    def _expire(self, board: _Board, time_s: float) -> None:
+    def _board(self, axis: int, time_s: float, what: str) -> _Board:
+        """Return the state of board ``axis``; after a long silence its history is forgotten."""
+        if not 0 <= axis < self.axes:
+            raise ProtocolError(f'{what} of board {axis}, which is not configured '
+                                f'(axes={self.axes})')
+        board = self._boards[axis]
         if time_s - board.last_time_s > self._forget_after_s and board.newest >= 0:
             board.abandoned += len(board.slots)
             board.slots.clear()
@@ -256,14 +261,11 @@ class ReportAssembler:
             board.status = None
         if time_s > board.last_time_s:
             board.last_time_s = time_s
+        return board
 
     def _feed_whole(self, report: BoardReport, time_s: float) -> BoardReport | None:
         axis = report.axis
-        if not 0 <= axis < self.axes:
-            raise ProtocolError(f'report of board {axis}, which is not configured '
-                                f'(axes={self.axes})')
-        board = self._boards[axis]
-        self._expire(board, time_s)
+        board = self._board(axis, time_s, 'report')
         counter = report.counter
         ahead = (counter - board.newest) & 15
         if board.newest >= 0 and ahead == 0:

@@ -40,6 +40,10 @@ from ted_array_driver.core.protocol.values import (
     new_value,
 )
 
+__all__ = [
+    'ReportBatch',
+]
+
 
 class ReportBatch(NamedTuple):
     """The reports of ``n`` boards as arrays, one row per report, in the order they are sent.

@@ -16,7 +16,6 @@ from __future__ import annotations
 import binascii
 import math
 from collections.abc import Callable, Sequence
-from typing import Union
 
 import numpy as np
 import numpy.typing as npt
@@ -24,7 +23,14 @@ from can import Message
 
 from ted_array_driver.core.errors import ProtocolError
 from ted_array_driver.core.geometry import AXES
+from ted_array_driver.core.protocol import values
 from ted_array_driver.core.protocol.batch import ReportBatch, encode_payloads
+from ted_array_driver.core.protocol.decoders import (
+    DECODERS,
+    DUTY_SIGNAL,
+    SUMMARY_OF_MASKS,
+    Decoder,
+)
 from ted_array_driver.core.protocol.spec import (
     BOARD_CONTROL,
     BOARD_CONTROL_ID,
@@ -34,7 +40,6 @@ from ted_array_driver.core.protocol.spec import (
     DUTY_CMD,
     DUTY_CMD_FD,
     DUTY_CMD_ID,
-    DUTY_INVALID_RAW,
     EMBEDDED_OFFSETS,
     FD_BODY_BYTES,
     FLAG_SIGNAL_NAMES,
@@ -48,313 +53,23 @@ from ted_array_driver.core.protocol.spec import (
     STATUS,
     TEDS_PER_BOARD,
     BoardFlag,
-    FrameLayout,
     Profile,
     ReportPart,
     Signal,
     report_frame_id,
 )
 from ted_array_driver.core.protocol.values import (
-    REPORT_PARTS_ALL,
-    BoardControl,
     BoardReport,
     BoardStatus,
-    DriveFrame,
-    DutyCommand,
     Frame,
-    HostHeartbeat,
-    SeebeckFrame,
     check_count,
     check_int,
     check_status_of,
-    new_value,
 )
 
-_Data = Union[bytes, bytearray]
-_Decoder = Callable[[_Data], Frame]
-_M64 = (1 << 64) - 1
-#: Expected summary bits (flags & 7) from (saturated, overcurrent, open) being non-zero.
-_SUMMARY = (0, 0x01, 0x02, 0x03, 0x04, 0x05, 0x06, 0x07)
-
-
-def _physical(signal: Signal) -> tuple[float, ...]:
-    """Physical value of every unsigned raw field of ``signal``: one index decodes it.
-
-    NaN for the NaN raw value and for raw values outside the signal's range (a decoder
-    rejects those before it looks them up).
-    """
-    out = []
-    for field in range(1 << signal.length):
-        raw = field - (1 << signal.length) if signal.signed and field >> (
-            signal.length - 1) else field
-        valid = signal.low <= raw <= signal.high
-        out.append(raw * signal.factor if valid else math.nan)
-    return tuple(out)
-
-
-_DUTY_SIGNAL = DUTY_CMD.signals[0]
-_DUTY_INVALID = DUTY_INVALID_RAW & _DUTY_SIGNAL.mask
-_DUTY = _physical(_DUTY_SIGNAL)
-_SEEBECK = _physical(SEEBECK_FRAMES[0][0].signal('Seebeck0'))
-_CURRENT = _physical(DRIVE_FRAMES[0][0].signal('Current0'))
-_FLAGS: tuple[BoardFlag, ...] = tuple(BoardFlag(i) for i in range(256))
-# Duty commands carry one byte per TED, TED i in byte i: the decoders index the bytes.
-assert [s.start for s in DUTY_CMD.signals] == [8 * i for i in range(TEDS_PER_BOARD)]
-assert all(s.length == 8 and s.signed for s in DUTY_CMD.signals)
-
-
-def _reserved_reason(layout: FrameLayout) -> str:
-    text = layout.reserved_text()
-    return f'reserved {text} {"is" if text.startswith("byte ") else "are"} not 0'
-
-
-# -- decoding of the report payloads (shared by the classic frames and REPORT_FD) ------------
-
-
-def _status_parser() -> Callable[[int, int], BoardStatus]:
-    """Return ``parse(axis, v)``: a STATUS payload given as a little-endian integer."""
-    reserved, reserved_reason = STATUS.reserved_mask, _reserved_reason(STATUS)
-    counter_mask = STATUS.signal('Counter').mask
-    flags_at = STATUS.signal(FLAG_SIGNAL_NAMES[0]).start
-    saturated_at = STATUS.signal('SaturatedMask').start
-    open_at = STATUS.signal('OpenMask').start
-    overcurrent_at = STATUS.signal('OverCurrentMask').start
-    temp = STATUS.signal('HeatExchangerTemp')
-    temp_at, temp_mask, temp_sign = temp.start, temp.mask, 1 << (temp.length - 1)
-    temp_nan, temp_factor = (temp.nan_raw or 0) & temp.mask, temp.factor
-    divider = STATUS.signal('ReportDivider')
-    divider_at, divider_low, divider_high = divider.start, divider.low, divider.high
-    thermocouple = int(BoardFlag.THERMOCOUPLE_FAULT)
-    flags_t, summary, new = _FLAGS, _SUMMARY, new_value
-
-    def parse(axis: int, v: int) -> BoardStatus:
-        if v & reserved:
-            raise ProtocolError(reserved_reason)
-        flags = (v >> flags_at) & 0xFF
-        saturated = (v >> saturated_at) & 0xFF
-        open_mask = (v >> open_at) & 0xFF
-        overcurrent = (v >> overcurrent_at) & 0xFF
-        raw_temp = (v >> temp_at) & temp_mask
-        report_divider = (v >> divider_at) & 0xFF
-        if not divider_low <= report_divider <= divider_high:
-            raise ProtocolError(f'ReportDivider {report_divider} is not in '
-                                f'{divider_low}..{divider_high}')
-        if flags & 7 != summary[(saturated != 0) | (overcurrent != 0) << 1
-                                | (open_mask != 0) << 2]:
-            raise ProtocolError(f'flags 0x{flags:02x} disagree with the fault masks '
-                                f'(saturated 0x{saturated:02x}, open 0x{open_mask:02x}, '
-                                f'over-current 0x{overcurrent:02x})')
-        if raw_temp == temp_nan:
-            temp_c = math.nan
-        elif flags & thermocouple:
-            raise ProtocolError('THERMOCOUPLE_FAULT with a heat-exchanger temperature')
-        else:
-            temp_c = (raw_temp - 2 * temp_sign if raw_temp & temp_sign else raw_temp) \
-                * temp_factor
-        return new(BoardStatus, (axis, v & counter_mask, flags_t[flags], saturated, open_mask,
-                                 overcurrent, temp_c, report_divider))
-    return parse
-
-
-def _seebeck_parser(layout: FrameLayout) -> Callable[[int], tuple[float, ...]]:
-    """Return ``parse(v)``: the four Seebeck voltages of a SEEBECK payload, V."""
-    t = _SEEBECK
-    s0, s1, s2, s3 = (s.start for s in layout.signals[1:])
-    m = layout.signals[1].mask
-
-    def parse(v: int) -> tuple[float, ...]:
-        return (t[(v >> s0) & m], t[(v >> s1) & m], t[(v >> s2) & m], t[(v >> s3) & m])
-    return parse
-
-
-def _drive_parser(layout: FrameLayout
-                  ) -> Callable[[int], tuple[tuple[float, ...], tuple[float, ...]]]:
-    """Return ``parse(v)``: (currents A, applied duties) of a DRIVE payload."""
-    c, d = _CURRENT, _DUTY
-    currents = [s for s in layout.signals if s.name.startswith('Current')]
-    duties = [s for s in layout.signals if s.name.startswith('AppliedDuty')]
-    cm, dm = currents[0].mask, duties[0].mask
-    invalid = _DUTY_INVALID
-    reserved, reserved_reason = layout.reserved_mask, _reserved_reason(layout)
-    duty_reason = 'an AppliedDuty raw value is -128 (invalid)'
-    if len(currents) == 3:
-        c0, c1, c2 = (s.start for s in currents)
-        d0, d1, d2 = (s.start for s in duties)
-
-        def parse3(v: int) -> tuple[tuple[float, ...], tuple[float, ...]]:
-            r0, r1, r2 = (v >> d0) & dm, (v >> d1) & dm, (v >> d2) & dm
-            if r0 == invalid or r1 == invalid or r2 == invalid:
-                raise ProtocolError(duty_reason)
-            return ((c[(v >> c0) & cm], c[(v >> c1) & cm], c[(v >> c2) & cm]),
-                    (d[r0], d[r1], d[r2]))
-        assert not reserved
-        return parse3
-    assert len(currents) == 2
-    c0, c1 = (s.start for s in currents)
-    d0, d1 = (s.start for s in duties)
-
-    def parse2(v: int) -> tuple[tuple[float, ...], tuple[float, ...]]:
-        if v & reserved:
-            raise ProtocolError(reserved_reason)
-        r0, r1 = (v >> d0) & dm, (v >> d1) & dm
-        if r0 == invalid or r1 == invalid:
-            raise ProtocolError(duty_reason)
-        return (c[(v >> c0) & cm], c[(v >> c1) & cm]), (d[r0], d[r1])
-    return parse2
-
-
-_parse_status = _status_parser()
-_SEEBECK_PARSERS = tuple(_seebeck_parser(layout) for layout, _first, _n in SEEBECK_FRAMES)
-_DRIVE_PARSERS = tuple(_drive_parser(layout) for layout, _first, _n in DRIVE_FRAMES)
-
-
-# -- per-id decoders, built once per Codec (closures: no per-call lookups) -------------------
-
-
-def _heartbeat_decoder(_axis: int, _crc_seed: int) -> _Decoder:
-    layout = HOST_HEARTBEAT
-    reserved, reason = layout.reserved_mask, _reserved_reason(layout)
-    counter = layout.signal('Counter')
-    counter_at, counter_mask = counter.start, counter.mask
-    enabled_at = layout.signal('OutputsEnabled').start
-
-    def decode(data: _Data) -> Frame:
-        v = int.from_bytes(data, 'little')
-        if v & reserved:
-            raise ProtocolError(reason)
-        return new_value(HostHeartbeat, ((v >> counter_at) & counter_mask,
-                                          (v >> enabled_at) & 1 == 1))
-    return decode
-
-
-def _duty_decoder(axis: int, _crc_seed: int) -> _Decoder:
-    t = _DUTY
-    invalid = _DUTY_INVALID
-
-    def decode(data: _Data) -> Frame:
-        if invalid in data:
-            raise ProtocolError(f'Duty{data.index(invalid)} raw -128 is invalid')
-        b0, b1, b2, b3, b4, b5, b6, b7 = data
-        return new_value(DutyCommand, (axis, (t[b0], t[b1], t[b2], t[b3], t[b4], t[b5],
-                                              t[b6], t[b7]), None))
-    return decode
-
-
-def _duty_fd_decoder(axis: int, crc_seed: int) -> _Decoder:
-    t = _DUTY
-    invalid = _DUTY_INVALID
-    layout = DUTY_CMD_FD
-    body = layout.signal('Crc').start // 8
-    counter_byte = layout.signal('Counter').start // 8
-    reserved, reason = layout.reserved_mask, _reserved_reason(layout)
-
-    def decode(data: _Data) -> Frame:
-        if binascii.crc_hqx(data[:body], crc_seed) != data[body] | data[body + 1] << 8:
-            raise ProtocolError('CRC mismatch')
-        if int.from_bytes(data, 'little') & reserved:
-            raise ProtocolError(reason)
-        duties = data[:TEDS_PER_BOARD]
-        if invalid in duties:
-            raise ProtocolError(f'Duty{duties.index(invalid)} raw -128 is invalid')
-        b0, b1, b2, b3, b4, b5, b6, b7 = duties
-        return new_value(DutyCommand, (axis, (t[b0], t[b1], t[b2], t[b3], t[b4], t[b5],
-                                              t[b6], t[b7]), data[counter_byte]))
-    return decode
-
-
-def _control_decoder(axis: int, _crc_seed: int) -> _Decoder:
-    layout = BOARD_CONTROL
-    reserved, reason = layout.reserved_mask, _reserved_reason(layout)
-    enable_at = layout.signal('Enable').start
-    clear_at = layout.signal('ClearFaults').start
-    divider = layout.signal('ReportDivider')
-    divider_at, divider_mask, divider_high = divider.start, divider.mask, divider.high
-
-    def decode(data: _Data) -> Frame:
-        v = int.from_bytes(data, 'little')
-        if v & reserved:
-            raise ProtocolError(reason)
-        report_divider = (v >> divider_at) & divider_mask
-        if report_divider > divider_high:
-            raise ProtocolError(f'ReportDivider {report_divider} is not in '
-                                f'0..{divider_high}')
-        return new_value(BoardControl, (axis, bool((v >> enable_at) & 1),
-                                        bool((v >> clear_at) & 1), report_divider))
-    return decode
-
-
-def _status_decoder(axis: int, _crc_seed: int) -> _Decoder:
-    parse = _parse_status
-
-    def decode(data: _Data) -> Frame:
-        return parse(axis, int.from_bytes(data, 'little'))
-    return decode
-
-
-def _seebeck_decoder(index: int) -> Callable[[int, int], _Decoder]:
-    _layout, first_ted, _count = SEEBECK_FRAMES[index]
-    parse = _SEEBECK_PARSERS[index]
-    counter_mask = STATUS.signal('Counter').mask
-
-    def make(axis: int, _crc_seed: int) -> _Decoder:
-        def decode(data: _Data) -> Frame:
-            v = int.from_bytes(data, 'little')
-            return new_value(SeebeckFrame, (axis, v & counter_mask, first_ted, parse(v)))
-        return decode
-    return make
-
-
-def _drive_decoder(index: int) -> Callable[[int, int], _Decoder]:
-    _layout, first_ted, _count = DRIVE_FRAMES[index]
-    parse = _DRIVE_PARSERS[index]
-    counter_mask = STATUS.signal('Counter').mask
-
-    def make(axis: int, _crc_seed: int) -> _Decoder:
-        def decode(data: _Data) -> Frame:
-            v = int.from_bytes(data, 'little')
-            current_a, duty = parse(v)
-            return new_value(DriveFrame, (axis, v & counter_mask, first_ted, current_a, duty))
-        return decode
-    return make
-
-
-def _report_fd_decoder(axis: int, crc_seed: int) -> _Decoder:
-    body = FD_BODY_BYTES
-    counter_mask = STATUS.signal('Counter').mask
-    _o0, o1, o2, o3, o4, o5 = EMBEDDED_OFFSETS
-    parse_status = _parse_status
-    seebeck_a, seebeck_b = _SEEBECK_PARSERS
-    drive_a, drive_b, drive_c = _DRIVE_PARSERS
-    m64 = _M64
-
-    def decode(data: _Data) -> Frame:
-        payload = data[:body]
-        if binascii.crc_hqx(payload, crc_seed) != data[body] | data[body + 1] << 8:
-            raise ProtocolError('CRC mismatch')
-        v = int.from_bytes(payload, 'little')
-        counter = v & counter_mask
-        if ((v >> o1) & counter_mask, (v >> o2) & counter_mask, (v >> o3) & counter_mask,
-                (v >> o4) & counter_mask, (v >> o5) & counter_mask) != (counter,) * 5:
-            raise ProtocolError('the embedded frames do not share one counter')
-        status = parse_status(axis, v & m64)
-        current_a, duty_a = drive_a((v >> o3) & m64)
-        current_b, duty_b = drive_b((v >> o4) & m64)
-        current_c, duty_c = drive_c(v >> o5)
-        return new_value(BoardReport, (
-            axis, counter, status, seebeck_a((v >> o1) & m64) + seebeck_b((v >> o2) & m64),
-            current_a + current_b + current_c, duty_a + duty_b + duty_c, REPORT_PARTS_ALL))
-    return decode
-
-
-#: The decoder factory of each frame kind: ``make(axis, crc_seed) -> decode(data)``.
-_DECODERS: dict[str, Callable[[int, int], _Decoder]] = {
-    HOST_HEARTBEAT.name: _heartbeat_decoder, DUTY_CMD.name: _duty_decoder,
-    DUTY_CMD_FD.name: _duty_fd_decoder, BOARD_CONTROL.name: _control_decoder,
-    STATUS.name: _status_decoder, REPORT_FD.name: _report_fd_decoder,
-    **{layout.name: _seebeck_decoder(i) for i, (layout, _f, _n) in enumerate(SEEBECK_FRAMES)},
-    **{layout.name: _drive_decoder(i) for i, (layout, _f, _n) in enumerate(DRIVE_FRAMES)}}
-assert set(_DECODERS) == {layout.name for layout in FRAMES}
-
+__all__ = [
+    'Codec',
+]
 
 # -- encoding helpers ------------------------------------------------------------------------
 
@@ -412,8 +127,9 @@ def _status_int(status: BoardStatus) -> int:
         raw[field] = check_int(field, getattr(status, field), signal.low, high)
         v |= raw[field] << signal.start
     flags = raw['flags']
-    if flags & 7 != _SUMMARY[(raw['saturated_mask'] != 0) | (raw['overcurrent_mask'] != 0) << 1
-                             | (raw['open_mask'] != 0) << 2]:
+    summary = SUMMARY_OF_MASKS[(raw['saturated_mask'] != 0) | (raw['overcurrent_mask'] != 0) << 1
+                               | (raw['open_mask'] != 0) << 2]
+    if flags & 7 != summary:
         raise ProtocolError(f'flags {BoardFlag(flags)!r} disagree with the fault masks: '
                             'use summary_flags()')
     temp = STATUS.signal('HeatExchangerTemp')
@@ -458,23 +174,23 @@ class Codec:
         self.axes = axes
         self.profile = profile
         # arbitration id -> (decoder, dlc, is_fd, name): the whole dispatch of decode().
-        table: dict[int, tuple[_Decoder, int, bool, str]] = {}
+        table: dict[int, tuple[Decoder, int, bool, str]] = {}
         for layout in FRAMES:
             if profile not in layout.profiles:
                 continue
             for a in range(axes if layout.per_board else 1):
                 frame_id = layout.frame_id(a)
-                table[frame_id] = (_DECODERS[layout.name](a, _crc_seed(frame_id)),
+                table[frame_id] = (DECODERS[layout.name](a, _crc_seed(frame_id)),
                                    layout.length, layout.fd, layout.dbc_name(a))
         self._table = table
         self._crc_seeds = {i: _crc_seed(i) for i in table}
         self._encoders: dict[type, Callable[[Frame], Message]] = {
-            HostHeartbeat: self._encode_heartbeat_value,
-            DutyCommand: self._encode_duty_value,
-            BoardControl: self._encode_control_value,
+            values.HostHeartbeat: self._encode_heartbeat_value,
+            values.DutyCommand: self._encode_duty_value,
+            values.BoardControl: self._encode_control_value,
             BoardStatus: self._encode_status_value,
-            SeebeckFrame: self._encode_seebeck_value,
-            DriveFrame: self._encode_drive_value,
+            values.SeebeckFrame: self._encode_seebeck_value,
+            values.DriveFrame: self._encode_drive_value,
             BoardReport: self._encode_report_value,
         }
 
@@ -689,17 +405,17 @@ class Codec:
         return encoder(value)
 
     def _encode_heartbeat_value(self, value: Frame) -> Message:
-        assert isinstance(value, HostHeartbeat)
+        assert isinstance(value, values.HostHeartbeat)
         return self.encode_heartbeat(value.counter, value.outputs_enabled)
 
     def _encode_duty_value(self, value: Frame) -> Message:
-        assert isinstance(value, DutyCommand)
+        assert isinstance(value, values.DutyCommand)
         if self.profile is Profile.FD and value.counter is None:
             raise ProtocolError('a DutyCommand needs a counter in the FD profile')
         return self.encode_duty_command(value.axis, value.duty, value.counter or 0)
 
     def _encode_control_value(self, value: Frame) -> Message:
-        assert isinstance(value, BoardControl)
+        assert isinstance(value, values.BoardControl)
         return self.encode_board_control(value.axis, value.enable, value.clear_faults,
                                          value.report_divider)
 
@@ -711,32 +427,31 @@ class Codec:
                                                                              'little'))
 
     def _encode_seebeck_value(self, value: Frame) -> Message:
-        assert isinstance(value, SeebeckFrame)
-        self._classic_only('SEEBECK')
-        axis = self._check_axis(value.axis)
-        index = _FIRST_TED_SEEBECK.get(value.first_ted)
-        if index is None:
-            raise ProtocolError(f'first_ted of a SeebeckFrame must be '
-                                f'{" or ".join(str(f) for f in _FIRST_TED_SEEBECK)}, got '
-                                f'{value.first_ted!r}')
+        assert isinstance(value, values.SeebeckFrame)
+        index, axis, counter = self._part_of(value, 'SEEBECK', _FIRST_TED_SEEBECK)
         layout = SEEBECK_FRAMES[index][0]
-        counter = check_int('counter', value.counter, 0, 15)
         payload = _seebeck_int(counter, value.seebeck_v, index)
         return _message(layout.frame_id(axis), payload.to_bytes(layout.length, 'little'))
 
     def _encode_drive_value(self, value: Frame) -> Message:
-        assert isinstance(value, DriveFrame)
-        self._classic_only('DRIVE')
-        axis = self._check_axis(value.axis)
-        index = _FIRST_TED_DRIVE.get(value.first_ted)
-        if index is None:
-            firsts = [str(f) for f in _FIRST_TED_DRIVE]
-            raise ProtocolError(f'first_ted of a DriveFrame must be {", ".join(firsts[:-1])} '
-                                f'or {firsts[-1]}, got {value.first_ted!r}')
+        assert isinstance(value, values.DriveFrame)
+        index, axis, counter = self._part_of(value, 'DRIVE', _FIRST_TED_DRIVE)
         layout = DRIVE_FRAMES[index][0]
-        counter = check_int('counter', value.counter, 0, 15)
         payload = _drive_int(counter, value.current_a, value.duty, index)
         return _message(layout.frame_id(axis), payload.to_bytes(layout.length, 'little'))
+
+    def _part_of(self, value: values.SeebeckFrame | values.DriveFrame, kind: str,
+                 index_of_first: dict[int, int]) -> tuple[int, int, int]:
+        """Check a SEEBECK or DRIVE value; return (its frame's index, axis, counter)."""
+        self._classic_only(kind)
+        axis = self._check_axis(value.axis)
+        index = index_of_first.get(value.first_ted)
+        if index is None:
+            firsts = [str(f) for f in index_of_first]
+            raise ProtocolError(f'first_ted of a {type(value).__name__} must be '
+                                f'{", ".join(firsts[:-1])} or {firsts[-1]}, got '
+                                f'{value.first_ted!r}')
+        return index, axis, check_int('counter', value.counter, 0, 15)
 
     def _encode_report_value(self, value: Frame) -> Message:
         assert isinstance(value, BoardReport)
@@ -756,9 +471,9 @@ def _duty_raw(duty: npt.ArrayLike, shape: tuple[int, ...]) -> npt.NDArray[np.int
         raise ProtocolError(f'duty must have shape {shape}, got {values.shape}')
     if not np.isfinite(values).all():
         raise ProtocolError('duty must be finite')
-    raw = np.rint(values / _DUTY_SIGNAL.factor)      # the same rounding as every other signal
-    if (np.abs(raw) > _DUTY_SIGNAL.high).any():
+    raw = np.rint(values / DUTY_SIGNAL.factor)      # the same rounding as every other signal
+    if (np.abs(raw) > DUTY_SIGNAL.high).any():
         worst = float(values.flat[int(np.argmax(np.abs(values)))])
-        raise ProtocolError(f'duty {worst:g} is outside {_DUTY_SIGNAL.minimum:g}..'
-                            f'{_DUTY_SIGNAL.maximum:g}')
+        raise ProtocolError(f'duty {worst:g} is outside {DUTY_SIGNAL.minimum:g}..'
+                            f'{DUTY_SIGNAL.maximum:g}')
     return raw.astype(np.int8)

@@ -24,6 +24,16 @@ from enum import Enum, IntEnum, IntFlag
 
 from ted_array_driver.core.geometry import SEGMENTS_PER_AXIS
 
+__all__ = [
+    'BOARD_CONTROL_ID', 'BOARD_MAX_DUTY', 'COMMAND_TIMEOUT_S', 'CURRENT_A_PER_RAW',
+    'DUTY_CMD_FD_ID', 'DUTY_CMD_ID', 'DUTY_PER_RAW', 'FRAMES', 'HEARTBEAT_ID', 'MASK_FLAGS',
+    'MAX_BOARDS', 'MAX_REPORT_DIVIDER', 'MIN_CURRENT_PULSE_S', 'OPEN_TED_CURRENT_A',
+    'OPEN_TED_PERIODS', 'OVERCURRENT_TRIP_A', 'REPORT_ID', 'REPORT_ID_STRIDE', 'SEEBECK_CUTOFF_V',
+    'SEEBECK_SAMPLE_TIME_S', 'SEEBECK_V_PER_RAW', 'TEDS_PER_BOARD', 'TEMP_C_PER_RAW',
+    'WATCHDOG_S', 'BoardFlag', 'FrameLayout', 'Profile', 'ReportPart', 'Signal',
+    'report_frame_id',
+]
+
 #: TED channels of one board; the protocol always carries all 8.
 TEDS_PER_BOARD = 8
 assert SEGMENTS_PER_AXIS == TEDS_PER_BOARD, 'the frame layout assumes 8 TEDs per board'

@@ -16,6 +16,11 @@ import numpy as np
 from ted_array_driver.core.errors import ProtocolError
 from ted_array_driver.core.protocol.spec import MASK_FLAGS, BoardFlag
 
+__all__ = [
+    'REPORT_PARTS_ALL', 'BoardControl', 'BoardReport', 'BoardStatus', 'DriveFrame', 'DutyCommand',
+    'Frame', 'HostHeartbeat', 'ReportFrame', 'SeebeckFrame', 'split_report', 'summary_flags',
+]
+
 
 class HostHeartbeat(NamedTuple):
     """HOST_HEARTBEAT: host alive, and the global output enable."""

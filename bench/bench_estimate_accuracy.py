@@ -27,7 +27,7 @@ after the first 2 s (``experiments.estimate_errors``). Figures:
   (COLD), the fraction whose true austenite fraction is > 0.95 (< 0.05), the whole run;
 - estimate_run_truth_min_c / _max_c: the 0.1 / 99.9 percentiles of the truth over the run.
 
-Run: ``python -m bench bench_estimation`` (about a minute and a half, most of it the
+Run: ``python -m bench bench_estimate_accuracy`` (about a minute and a half, most of it the
 excitation).
 """
 
@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import sys
 
 import numpy as np
 
@@ -89,7 +88,8 @@ def replay(trace: Trace, params: EstimatorParams, max_hold_s: float) -> Trace:
 def fitted_params() -> EstimatorParams:
     loop = Loopback(seed=SIM_SEED)
     loop.keep_states = False
-    return calibrate(excite(loop, seed=2), source='bench_estimation: excitation seed 2').params
+    return calibrate(excite(loop, seed=2),
+                     source='bench_estimate_accuracy: excitation seed 2').params
 
 
 def _steady_static_rms(trace: Trace, settle_s: float = 2.0) -> float:
@@ -130,13 +130,3 @@ def run() -> dict[str, float]:
         'estimate_run_truth_min_c': float(low),
         'estimate_run_truth_max_c': float(high),
     }
-
-
-def main() -> int:
-    for key, value in sorted(run().items()):
-        print(f'{key}  {value:.6g}')
-    return 0
-
-
-if __name__ == '__main__':
-    sys.exit(main())

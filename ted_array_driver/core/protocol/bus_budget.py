@@ -20,6 +20,10 @@ from ted_array_driver.core.protocol.spec import (
 )
 from ted_array_driver.core.protocol.values import check_int
 
+__all__ = [
+    'BusLoad', 'FrameLoad', 'bus_load', 'classic_frame_bits', 'fd_frame_bits', 'frame_time_s',
+]
+
 
 def classic_frame_bits(payload_bytes: int) -> int:
     """Worst-case bit times of a classic frame with an 11-bit id, incl. stuffing and IFS.

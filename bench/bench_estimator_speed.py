@@ -104,8 +104,3 @@ def run() -> dict[str, float]:
             durations.append(time.perf_counter() - started)
         figures[name] = statistics.median(durations)
     return figures
-
-
-if __name__ == '__main__':
-    for key, value in run().items():
-        print(f'{key:28s} {value:.4g}')

@@ -1,4 +1,4 @@
-"""The worst-case bus load of the configurations (core/protocol/bus_load.py)."""
+"""The worst-case bus load of the configurations (core/protocol/bus_budget.py)."""
 
 from __future__ import annotations
 
