@@ -30,8 +30,8 @@ from dataclasses import dataclass
 from enum import IntEnum
 
 import numpy as np
-import numpy.typing as npt
 
+from ted_array_driver.core.arrays import BoolArray, FloatArray
 from ted_array_driver.core.geometry import DEFAULT_SHAPE, ArrayShape
 from ted_array_driver.core.protocol import (
     BOARD_MAX_DUTY,
@@ -52,9 +52,6 @@ from ted_array_driver.core.protocol import (
     ReportBatch,
 )
 from ted_array_sim.physics.plant import Plant, PwmPeriod
-
-FloatArray = npt.NDArray[np.float64]
-BoolArray = npt.NDArray[np.bool_]
 
 PWM_PERIOD_S = Plant.PWM_PERIOD_S
 

@@ -17,13 +17,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import numpy.typing as npt
 
+from ted_array_driver.core.arrays import BoolArray, FloatArray
 from ted_array_driver.core.errors import ConfigError
 from ted_array_driver.core.protocol.spec import BOARD_MAX_DUTY
 
-FloatArray = npt.NDArray[np.float64]
-BoolArray = npt.NDArray[np.bool_]
 
 @dataclass(frozen=True)
 class ControlParams:

@@ -19,6 +19,7 @@ import numpy as np
 import numpy.typing as npt
 from can import Message
 
+from ted_array_driver.core.arrays import FloatArray
 from ted_array_driver.core.config import DriverConfig
 from ted_array_driver.core.control import TemperatureController
 from ted_array_driver.core.cycle_state import (
@@ -53,8 +54,6 @@ from ted_array_driver.core.protocol import (
 )
 from ted_array_driver.core.safety import implausible, limit_duty
 from ted_array_driver.core.segments import Phase, SegmentPlanner
-
-FloatArray = npt.NDArray[np.float64]
 
 #: A segment whose Seebeck reading repeats bit for bit this many reports is stuck: with
 #: the ADC noise of a real channel (several LSB per report) that never happens otherwise.

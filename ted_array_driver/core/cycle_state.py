@@ -14,8 +14,7 @@ import numpy as np
 import numpy.typing as npt
 from can import Message
 
-FloatArray = npt.NDArray[np.float64]
-BoolArray = npt.NDArray[np.bool_]
+from ted_array_driver.core.arrays import BoolArray, FloatArray
 
 
 class BoardState(IntEnum):

@@ -23,11 +23,9 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from ted_array_driver.core.arrays import BoolArray, FloatArray
 from ted_array_driver.core.errors import ConfigError
 from ted_array_driver.core.protocol import BOARD_MAX_DUTY
-
-FloatArray = npt.NDArray[np.float64]
-BoolArray = npt.NDArray[np.bool_]
 
 #: Estimates outside this range are physically implausible for this array (degC): they mean
 #: a broken channel or a wrong calibration, and the segment is turned off.

@@ -25,10 +25,9 @@ from enum import Enum, IntEnum
 import numpy as np
 import numpy.typing as npt
 
+from ted_array_driver.core.arrays import BoolArray, FloatArray
 from ted_array_driver.core.errors import ConfigError
 
-FloatArray = npt.NDArray[np.float64]
-BoolArray = npt.NDArray[np.bool_]
 IntArray = npt.NDArray[np.int64]
 
 

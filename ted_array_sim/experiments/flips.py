@@ -23,15 +23,13 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from ted_array_driver.core.arrays import BoolArray, FloatArray
 from ted_array_driver.core.cycle_state import CycleState
 from ted_array_driver.core.estimation import EstimatorParams
 from ted_array_driver.core.geometry import SEGMENTS_PER_AXIS
 from ted_array_driver.core.segments import Phase
 from ted_array_sim.experiments.hand import COLD_FRACTION, HOT_FRACTION, SIM_SEED, hand_loopback
 from ted_array_sim.loopback import Loopback
-
-FloatArray = npt.NDArray[np.float64]
-BoolArray = npt.NDArray[np.bool_]
 
 
 @dataclass(frozen=True, eq=False)

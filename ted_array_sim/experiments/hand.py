@@ -15,12 +15,11 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from ted_array_driver.core.arrays import FloatArray
 from ted_array_driver.core.calibration_file import Calibration
 from ted_array_driver.core.estimation import EstimatorParams
 from ted_array_driver.core.segments import Phase
 from ted_array_sim.loopback import Loopback, default_driver_config
-
-FloatArray = npt.NDArray[np.float64]
 
 #: The simulated hand the shipped calibration belongs to, and that calibration.
 SIM_SEED = 1

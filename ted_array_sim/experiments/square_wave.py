@@ -34,13 +34,12 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from ted_array_driver.core.arrays import FloatArray
 from ted_array_driver.core.cycle_state import CycleState
 from ted_array_driver.core.estimation import EstimatorParams
 from ted_array_sim.experiments.calibration_loop import REFERENCE_NOISE_C
 from ted_array_sim.experiments.hand import SIM_SEED, hand_loopback
 from ted_array_sim.loopback import Loopback
-
-FloatArray = npt.NDArray[np.float64]
 
 #: The integral gain of the extra PI rows, duty per degC s: integral time kp / ki = 0.8 s,
 #: a little above the wire's closed-loop response (~0.5 s), so the integrator removes the
