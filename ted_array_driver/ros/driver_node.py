@@ -3,11 +3,13 @@
 `ros2 run ted_array_driver driver`. Two threads:
 
 * the control thread owns the bus (:class:`ted_array_driver.io.can_link.CanLink`): it
-  receives every frame, feeds the core, and sends a cycle's duty commands the moment its
-  last report is in (plus the heartbeat every 20 ms); nothing else runs on it, so the
-  latency from readings to commands is not at the mercy of the executor;
-* the executor thread publishes each cycle's state (handed over through a queue and a
-  guard condition) and serves topics, services, the actions and parameters.
+  receives every frame, feeds the core, sends a cycle's duty commands the moment its last
+  report is in (plus the heartbeat every 20 ms), and then publishes the cycle's messages;
+  the latency from readings to commands is not at the mercy of the executor, and a cycle
+  costs the executor nothing (handing each cycle over through a guard condition cost the
+  executor's wait-set and task machinery ~15% of a core on this machine);
+* the executor thread serves the subscriptions, services, actions, parameters and the
+  1 Hz /diagnostics; it is woken per cycle only while an action waits for cycles.
 
 Both reach the core only under one lock; the core itself is single-threaded code.
 """
@@ -15,6 +17,7 @@ Both reach the core only under one lock; the core itself is single-threaded code
 from __future__ import annotations
 
 import collections
+import gc
 import math
 import sys
 import threading
@@ -55,6 +58,18 @@ TIMER_PERIOD_S = HEARTBEAT_INTERVAL_S
 GIL_SWITCH_INTERVAL_S = 0.0005
 
 
+def settle_memory() -> None:
+    """Collect once, then exempt every object alive from the garbage collector.
+
+    rclpy, numpy and the messages leave tens of thousands of objects behind the start; the
+    interpreter's first full collections, within seconds of it, stop the whole process for
+    tens of ms to scan them (longer on a loaded machine), long enough for the boards to miss
+    the host. Frozen, they are never scanned again. Called before the control thread starts.
+    """
+    gc.collect()
+    gc.freeze()
+
+
 class DriverNode(Node):
     """Talks to the boards, estimates and controls every segment, serves the hand controller."""
 
@@ -66,15 +81,17 @@ class DriverNode(Node):
         self.core = ArrayDriver(cfg, self._load_calibration(), time.monotonic())
         self.shape = self.core.shape
         self.lock = threading.Lock()             # guards self.core
-        self._outbox: collections.deque[tuple[CycleState, int]] = collections.deque()
-        self._publish_wake = self.create_guard_condition(self._publish_pending)
+        # The actions wait for cycles on the executor (next_cycle): woken, only while one
+        # waits, with the newest state.
+        self._cycle_waiters: list[Future] = []
+        self._newest: CycleState | None = None
+        self._waiters_wake = self.create_guard_condition(self._wake_waiters)
         self._stop = threading.Event()
         # Frames rejected before the core by their id alone (see _control_loop).
         self.foreign_ids = 0
         self._last_foreign: can.Message | None = None
         self._foreign_after = -1         # the core's decode_errors when it was rejected
         self._latencies_ms: collections.deque[float] = collections.deque(maxlen=LATENCY_WINDOW)
-        self._cycle_waiters: list[Future] = []
         logger = self.get_logger()
         self.link = CanLink(cfg.can, bus_factory, warn=logger.warn, error=logger.error)
         self.link.open()
@@ -97,6 +114,7 @@ class DriverNode(Node):
             frames = self.core.set_enabled(cfg.start_enabled)
         self.link.send(frames)
         sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
+        settle_memory()
         self._thread = threading.Thread(target=self._control_loop, name='control',
                                         daemon=True)
         self._thread.start()
@@ -165,36 +183,37 @@ class DriverNode(Node):
             for result in results:
                 link.send(result.commands)
                 self._latencies_ms.append(1e3 * (time.monotonic() - now))
-                # With the offset from the monotonic clock (the core's) to the wall clock (ROS
-                # time), read here back to back: stamps then follow the cycles' own times.
-                self._outbox.append(
-                    (result.state, time.time_ns() - time.monotonic_ns()))
-            if results:
-                self._publish_wake.trigger()
             link.send(frames)
+            if results:
+                # The offset from the monotonic clock (the core's) to the wall clock (ROS
+                # time), read back to back: stamps then follow the cycles' own times.
+                offset_ns = time.time_ns() - time.monotonic_ns()
+                for result in results:
+                    self._publish(result.state, offset_ns)
 
-    # -- the executor thread ----------------------------------------------------------------------
-
-    def _publish_pending(self) -> None:
-        while self._outbox:
-            self._publish(*self._outbox.popleft())
-
-    # -- publishing -------------------------------------------------------------------------------
+    # -- publishing (on the control thread, once the commands are out) -----------------------
 
     def _publish(self, s: CycleState, wall_offset_ns: int) -> None:
         # Stamp: when the cycle's readings were in (the control thread's monotonic clock,
-        # mapped to the wall clock), not when the executor got round to publishing them, so
-        # that readings line up with other recordings (the reference thermocouples).
+        # mapped to the wall clock), so that readings line up with other recordings (the
+        # reference thermocouples).
         stamp = stamp_of(int(s.time_s * 1e9) + wall_offset_ns)
         out = cycle_messages(s, self.shape, stamp, self.config.frame_id)
         self.state_pub.publish(out.state)
         self.temperature_pub.publish(out.temperature)
         self.readings_pub.publish(out.readings)
         self.hx_pub.publish(out.heat_exchanger)
+        self._newest = s
+        if self._cycle_waiters:
+            self._waiters_wake.trigger()
+
+    def _wake_waiters(self) -> None:
+        # On the executor thread, which alone adds waiters (next_cycle).
+        state = self._newest
         waiters, self._cycle_waiters = self._cycle_waiters, []
         for future in waiters:
             if not future.done():
-                future.set_result(s)
+                future.set_result(state)
 
     def latency_stats_ms(self) -> tuple[float, float]:
         """Return the median and 99th percentile of recent cycle latencies, ms."""
@@ -285,7 +304,7 @@ class DriverNode(Node):
     # -- the actions' clock: one wake-up per cycle ------------------------------------------
 
     def next_cycle(self) -> Future:
-        """Return a future done with the next cycle's state once it is published."""
+        """Return a future done with the newest cycle's state once the next is published."""
         future = Future()
         self._cycle_waiters.append(future)
         return future

@@ -51,6 +51,20 @@ from ted_array_msgs.msg import ArrayState
 HELPER = REPO / 'test' / 'system' / 'helpers' / 'can_flood.py'
 #: The flood starts this long before the window, so that the window is all flood.
 SETTLE_S = 1.0
+#: After the flood: the driver has this long to recover, then the recovery window, s.
+RECOVERY_S = 2.0
+RECOVERED_WINDOW_S = 3.0
+#: Segment faults only a board's own report can raise: set by a flood frame, had one been
+#: taken for a report.
+REPORTED_FAULTS = (ArrayState.SEGMENT_FAULT_SATURATED | ArrayState.SEGMENT_FAULT_OPEN
+                   | ArrayState.SEGMENT_FAULT_OVER_CURRENT)
+
+
+def unsafe(state: ArrayState) -> bool:
+    """Whether ``state`` commands a TED of a board it does not have fresh readings of."""
+    duty = np.asarray(state.duty).reshape(state.axes, state.segments_per_axis)
+    not_ok = np.asarray(state.board_status) == ArrayState.BOARD_STALE
+    return bool(np.any(duty[not_ok] != 0.0))
 
 
 @dataclass(frozen=True)
@@ -65,6 +79,10 @@ class FloodResult:
     late_cycles: int
     states_not_ok: int
     states_faulted: int            # states with a CHANNEL_FAULTS bit set
+    states_reported_faults: int    # states with a REPORTED_FAULTS bit set
+    states_unsafe: int             # states driving a TED of a stale board (see unsafe)
+    recovered: Cycles              # the states of the recovery window after the flood
+    recovered_not_ok: int          # ... with a board not ok or a channel fault
     rms_c: float
     worst_c: float
     before: dict[str, str]
@@ -83,8 +101,12 @@ class FloodResult:
                 f'{self.driver_cpu_pct:.0f}%, sim {self.sim_cpu_pct:.0f}%, flood '
                 f'{self.flood_cpu_pct:.0f}%; cycles {c.run} of {c.due:.0f} due '
                 f'({c.missed:+.0f} missed), {self.late_cycles} late; states with a board '
-                f'not ok {self.states_not_ok}, with a channel fault {self.states_faulted}; '
-                f'estimate RMS {self.rms_c:.2f} degC (max {self.worst_c:.2f})')
+                f'not ok {self.states_not_ok}, with a channel fault {self.states_faulted} '
+                f'({self.states_reported_faults} reported by a board), driving a stale board '
+                f'{self.states_unsafe}; estimate RMS {self.rms_c:.2f} degC (max '
+                f'{self.worst_c:.2f}); {RECOVERY_S:g} s after it: {self.recovered.run} cycles of '
+                f'{self.recovered.due:.0f} due in {RECOVERED_WINDOW_S:g} s, states not ok '
+                f'{self.recovered_not_ok}')
 
 
 def run_flood(rate_hz: float, duration_s: float, seed: int = 0,
@@ -123,9 +145,13 @@ def run_flood(rate_hz: float, duration_s: float, seed: int = 0,
         dropped = udp_drops(driver_pid) - drops0
         time.sleep(2.2)                      # two /diagnostics periods after the flood
         after = hand.diagnostic_values('CAN bus')
+        recovery_start = window_end + RECOVERY_S
+        time.sleep(max(0.0, recovery_start + RECOVERED_WINDOW_S + 0.5 - time.time()))
         goals.stop()
         flooded = [s for s in hand.states_since(window_start)
                    if stamp_s(s) <= window_end]
+        recovered = [s for s in hand.states_since(recovery_start)
+                     if recovery_start <= stamp_s(s) <= recovery_start + RECOVERED_WINDOW_S]
         rms, worst = estimate_error_c(hand, window_start)
         return FloodResult(
             flood=report, counted=int(after['decode_errors']) - int(before['decode_errors']),
@@ -137,6 +163,14 @@ def run_flood(rate_hz: float, duration_s: float, seed: int = 0,
                               for s in flooded),
             states_faulted=sum(bool(np.any(np.asarray(s.segment_fault) & CHANNEL_FAULTS))
                                for s in flooded),
+            states_reported_faults=sum(
+                bool(np.any(np.asarray(s.segment_fault) & REPORTED_FAULTS)) for s in flooded),
+            states_unsafe=sum(unsafe(s) for s in flooded),
+            recovered=cycles([(s.cycle, stamp_s(s)) for s in recovered]),
+            recovered_not_ok=sum(
+                any(b != ArrayState.BOARD_OK for b in s.board_status)
+                or bool(np.any(np.asarray(s.segment_fault) & CHANNEL_FAULTS))
+                for s in recovered),
             rms_c=rms, worst_c=worst, before=before, after=after,
             alive=hand.driver.alive() and hand.sim.alive(), board_filter=board_filter,
             prioritised=prioritised)

@@ -18,7 +18,16 @@ from typing import Any, NamedTuple
 
 import numpy as np
 from hand import SystemHand
-from measure import CHANNEL_FAULTS, CpuMeter, Cycles, GoalCycler, cycles, rss_mb, stamp_s
+from measure import (
+    CHANNEL_FAULTS,
+    CpuMeter,
+    Cycles,
+    GoalCycler,
+    cycles,
+    raise_priority,
+    rss_mb,
+    stamp_s,
+)
 from support import Finished, Proc, wait_for
 from ted_array_msgs.msg import ArrayState, SimTruth
 
@@ -120,7 +129,8 @@ class SoakResult:
                 f'with a channel fault {self.states_faulted}; driver RSS after warm-up '
                 f'[{rss}] MB, growth {self.rss_growth_mb:.2f} MB; driver CPU '
                 f'{self.driver_cpu_pct:.0f}%; bag: {bag} (recording from cycle '
-                f'{self.recording_cycles[0]} to {self.recording_cycles[1]})')
+                f'{self.recording_cycles[0]} to {self.recording_cycles[1]})'
+                + ''.join(f'; {note}' for note in self.notes))
 
 
 def read_bag(path: Path) -> dict[str, BagTopic]:
@@ -131,13 +141,22 @@ def read_bag(path: Path) -> dict[str, BagTopic]:
             for topic, c in found.items()}
 
 
-def run_soak(duration_s: float, bag: Path, warmup_s: float = WARMUP_S) -> SoakResult:
-    """Run the soak for ``duration_s`` (warm-up included); the bag goes to ``bag``."""
+def run_soak(duration_s: float, bag: Path, warmup_s: float = WARMUP_S,
+             priority: bool = False) -> SoakResult:
+    """Run the soak for ``duration_s`` (warm-up included); the bag goes to ``bag``.
+
+    With ``priority``, the sim and the driver run at nice -5, as in the flood test (see
+    flood.py): the soak holds the driver's cycles, memory and bag, not how the scheduler
+    shares 2 cores between them, the recorder and the probe.
+    """
     hand = LightHand(sim={'truth_rate_hz': 10.0})
     driver_finished = None
     recorder: Proc | None = None
+    notes: list[str] = []
     try:
         hand.start()
+        if priority and not all(raise_priority(p.popen.pid) for p in (hand.sim, hand.driver)):
+            notes.append('the sim and the driver at normal priority (nice -5 not permitted)')
         recorder = Proc.python('-m', 'ted_array_driver.tools.record', '-o', str(bag),
                                'readings', 'state')
         assert wait_for(lambda: 'recording' in recorder.output()[1], 30.0), recorder.output()
@@ -175,7 +194,7 @@ def run_soak(duration_s: float, bag: Path, warmup_s: float = WARMUP_S) -> SoakRe
             bag=read_bag(bag) if recorder_finished.returncode == 0 else {},
             recording_cycles=(first_recorded, last_recorded),
             recorder=recorder_finished, driver=driver_finished,
-            goals_published=goals.published)
+            goals_published=goals.published, notes=notes)
     finally:
         if recorder is not None and recorder.alive():   # interrupted (e.g. a timeout)
             recorder.stop(signal.SIGINT, timeout_s=30.0)

@@ -25,9 +25,11 @@ from ted_array_driver.io.bags import read_messages
 
 pytestmark = pytest.mark.system
 
-#: The sim runs this much faster than real time; the calibrate tool's time base is the
-#: driver's cycle counter, so the recorded dynamics are those of simulated time.
-RATE_FACTOR = 2.0
+#: The sim's time rate. Real time: the driver takes ~75% of a core at 50 Hz on this 2-core
+#: machine and the sim ~55%, so at 2x they need more than the machine has, cycles close with
+#: reports missing and the excitation's plateaus are lost (calibrate refused 57 of 96
+#: segments so). The calibrate tool's time base is the driver's cycle counter either way.
+RATE_FACTOR = 1.0
 
 
 def cycle_goals_rms(hand: SystemHand, seconds: float, seed: int) -> tuple[float, float]:

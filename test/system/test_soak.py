@@ -11,8 +11,9 @@ Held, over the whole run after the warm-up of RSS:
 - cycles: the driver's ArrayState.cycle advances by elapsed x 50 Hz, MISSED_BUDGET at
   most missing; at most LATE_BUDGET of them closed at the deadline with a report missing
   (on a loaded 2-core machine a process descheduled for >10 ms in the middle of a cycle's
-  72 frames makes it late); at most NOT_OK_BUDGET of the states with a board not ok or a
-  channel fault (see measure.CHANNEL_FAULTS);
+  72 frames makes it late; the sim and the driver run at nice -5, see soak.run_soak);
+  at most NOT_OK_BUDGET of the states with a board not ok or a channel fault (see
+  measure.CHANNEL_FAULTS);
 - memory: the driver's VmRSS grows by at most RSS_GROWTH_MB after the warm-up;
 - the bag the project's ``record`` made of ``readings`` and ``state`` is complete: every
   cycle from its first to its last message is in it, once per topic, and it spans the
@@ -44,7 +45,7 @@ RECORDING_SLACK = 50
 
 @pytest.mark.timeout(SOAK_S + 300.0)     # the suite's 600 s would cut a 10-minute soak
 def test_a_soak_keeps_every_cycle_on_time_memory_flat_and_the_bag_complete(tmp_path) -> None:
-    result = run_soak(SOAK_S, tmp_path / 'soak')
+    result = run_soak(SOAK_S, tmp_path / 'soak', priority=True)
     print('\n' + result.summary())
     assert result.recorder.returncode == 0, result.recorder.stderr
     assert result.driver is not None and result.driver.returncode == 0, result.driver
