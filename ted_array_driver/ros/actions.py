@@ -1,7 +1,8 @@
 """The driver's two actions: ``set_tendons`` (hot segments per tendon) and ``run_excitation``.
 
-Each goal runs as a coroutine on the executor, woken once per control cycle with the
-cycle's state; what the core is told goes through the host's lock.
+Each goal runs as a coroutine on the executor, woken after each control cycle with the
+newest cycle's state (on a busy executor a cycle may be skipped, never repeated); what the
+core is told goes through the host's lock.
 """
 
 from __future__ import annotations

@@ -17,6 +17,7 @@ Both reach the core only under one lock; the core itself is single-threaded code
 from __future__ import annotations
 
 import collections
+import functools
 import gc
 import math
 import sys
@@ -54,7 +55,7 @@ LATENCY_WINDOW = 2000
 #: Housekeeping period of the control thread: heartbeat, stale detection, late cycles, s.
 TIMER_PERIOD_S = HEARTBEAT_INTERVAL_S
 #: GIL switch interval of the driver process, s (Python's default is 5 ms): the control
-#: thread must not wait behind a message being built on the executor's.
+#: thread must not wait behind a callback running on the executor's.
 GIL_SWITCH_INTERVAL_S = 0.0005
 
 
@@ -64,7 +65,8 @@ def settle_memory() -> None:
     rclpy, numpy and the messages leave tens of thousands of objects behind the start; the
     interpreter's first full collections, within seconds of it, stop the whole process for
     tens of ms to scan them (longer on a loaded machine), long enough for the boards to miss
-    the host. Frozen, they are never scanned again. Called before the control thread starts.
+    the host. Frozen, they are never scanned again. Called by ``main`` (not by tests that
+    build several nodes in one process), before the first frame to the boards.
     """
     gc.collect()
     gc.freeze()
@@ -73,7 +75,8 @@ def settle_memory() -> None:
 class DriverNode(Node):
     """Talks to the boards, estimates and controls every segment, serves the hand controller."""
 
-    def __init__(self, bus_factory: BusFactory = open_bus, **kwargs: Any) -> None:
+    def __init__(self, bus_factory: BusFactory = open_bus, freeze_gc: bool = False,
+                 **kwargs: Any) -> None:
         super().__init__('ted_array_driver', **kwargs)
         self.config = DriverConfig.from_parameters(
             declare_from_specs(self, DRIVER_PARAMS, 'driver.yaml'))
@@ -84,7 +87,9 @@ class DriverNode(Node):
         # The actions wait for cycles on the executor (next_cycle): woken, only while one
         # waits, with the newest state.
         self._cycle_waiters: list[Future] = []
+        self._waiters_lock = threading.Lock()    # next_cycle may run on several threads
         self._newest: CycleState | None = None
+        self._delivered: CycleState | None = None
         self._waiters_wake = self.create_guard_condition(self._wake_waiters)
         self._stop = threading.Event()
         # Frames rejected before the core by their id alone (see _control_loop).
@@ -110,11 +115,12 @@ class DriverNode(Node):
         self.excitation = ExcitationServer(self, self)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.create_timer(1.0, self._publish_diagnostics)
+        if freeze_gc:
+            settle_memory()      # before the first frame: the boards' watchdog starts with it
         with self.lock:
             frames = self.core.set_enabled(cfg.start_enabled)
         self.link.send(frames)
         sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
-        settle_memory()
         self._thread = threading.Thread(target=self._control_loop, name='control',
                                         daemon=True)
         self._thread.start()
@@ -188,8 +194,15 @@ class DriverNode(Node):
                 # The offset from the monotonic clock (the core's) to the wall clock (ROS
                 # time), read back to back: stamps then follow the cycles' own times.
                 offset_ns = time.time_ns() - time.monotonic_ns()
-                for result in results:
-                    self._publish(result.state, offset_ns)
+                try:
+                    for result in results:
+                        self._publish(result.state, offset_ns)
+                except Exception as exc:  # noqa: BLE001 - publishing must not stop control
+                    # rclpy's signal handler shuts the context down before shutdown() stops
+                    # this thread: publishing then fails, and the boards stay commanded.
+                    if self.context.ok() and not self._stop.is_set():
+                        self.get_logger().error(f'publishing cycle {result.state.cycle} '
+                                                f'failed: {exc}', throttle_duration_sec=5.0)
 
     # -- publishing (on the control thread, once the commands are out) -----------------------
 
@@ -208,9 +221,14 @@ class DriverNode(Node):
             self._waiters_wake.trigger()
 
     def _wake_waiters(self) -> None:
-        # On the executor thread, which alone adds waiters (next_cycle).
+        # On the executor; two triggers may come as one wake-up, or a wake-up find no state
+        # newer than what the waiters were last given: they then wait for the next cycle.
         state = self._newest
-        waiters, self._cycle_waiters = self._cycle_waiters, []
+        if state is None or state is self._delivered:
+            return
+        with self._waiters_lock:
+            waiters, self._cycle_waiters = self._cycle_waiters, []
+        self._delivered = state
         for future in waiters:
             if not future.done():
                 future.set_result(state)
@@ -306,7 +324,8 @@ class DriverNode(Node):
     def next_cycle(self) -> Future:
         """Return a future done with the newest cycle's state once the next is published."""
         future = Future()
-        self._cycle_waiters.append(future)
+        with self._waiters_lock:
+            self._cycle_waiters.append(future)
         return future
 
     # -- shutdown ---------------------------------------------------------------------------------
@@ -327,4 +346,5 @@ class DriverNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Entry point of ``ros2 run ted_array_driver driver``."""
-    run(DriverNode, args, fatal=(ConfigError, CalibrationError, can.CanError, OSError))
+    run(functools.partial(DriverNode, freeze_gc=True), args,
+        fatal=(ConfigError, CalibrationError, can.CanError, OSError))

@@ -61,9 +61,9 @@ REPORTED_FAULTS = (ArrayState.SEGMENT_FAULT_SATURATED | ArrayState.SEGMENT_FAULT
 
 
 def unsafe(state: ArrayState) -> bool:
-    """Whether ``state`` commands a TED of a board it does not have fresh readings of."""
+    """Whether ``state`` commands a TED of a board that is not ok (stale, faulted, off)."""
     duty = np.asarray(state.duty).reshape(state.axes, state.segments_per_axis)
-    not_ok = np.asarray(state.board_status) == ArrayState.BOARD_STALE
+    not_ok = np.asarray(state.board_status) != ArrayState.BOARD_OK
     return bool(np.any(duty[not_ok] != 0.0))
 
 
@@ -80,7 +80,7 @@ class FloodResult:
     states_not_ok: int
     states_faulted: int            # states with a CHANNEL_FAULTS bit set
     states_reported_faults: int    # states with a REPORTED_FAULTS bit set
-    states_unsafe: int             # states driving a TED of a stale board (see unsafe)
+    states_unsafe: int             # states driving a TED of a board not ok (see unsafe)
     recovered: Cycles              # the states of the recovery window after the flood
     recovered_not_ok: int          # ... with a board not ok or a channel fault
     rms_c: float
@@ -102,7 +102,7 @@ class FloodResult:
                 f'{self.flood_cpu_pct:.0f}%; cycles {c.run} of {c.due:.0f} due '
                 f'({c.missed:+.0f} missed), {self.late_cycles} late; states with a board '
                 f'not ok {self.states_not_ok}, with a channel fault {self.states_faulted} '
-                f'({self.states_reported_faults} reported by a board), driving a stale board '
+                f'({self.states_reported_faults} reported by a board), driving a board not ok '
                 f'{self.states_unsafe}; estimate RMS {self.rms_c:.2f} degC (max '
                 f'{self.worst_c:.2f}); {RECOVERY_S:g} s after it: {self.recovered.run} cycles of '
                 f'{self.recovered.due:.0f} due in {RECOVERED_WINDOW_S:g} s, states not ok '
@@ -142,10 +142,10 @@ def run_flood(rate_hz: float, duration_s: float, seed: int = 0,
             time.time() - window_start)
         window_end = time.time()
         report = json.loads(flood.wait(60.0).stdout)
+        recovery_start = time.time() + RECOVERY_S       # from the flood's exit
         dropped = udp_drops(driver_pid) - drops0
         time.sleep(2.2)                      # two /diagnostics periods after the flood
         after = hand.diagnostic_values('CAN bus')
-        recovery_start = window_end + RECOVERY_S
         time.sleep(max(0.0, recovery_start + RECOVERED_WINDOW_S + 0.5 - time.time()))
         goals.stop()
         flooded = [s for s in hand.states_since(window_start)

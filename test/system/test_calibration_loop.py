@@ -25,9 +25,9 @@ from ted_array_driver.io.bags import read_messages
 
 pytestmark = pytest.mark.system
 
-#: The sim's time rate. Real time: the driver takes ~75% of a core at 50 Hz on this 2-core
-#: machine and the sim ~55%, so at 2x they need more than the machine has, cycles close with
-#: reports missing and the excitation's plateaus are lost (calibrate refused 57 of 96
+#: The sim's time rate. Real time: on today's 2-core CI machines the driver takes 60-75% of a
+#: core at 50 Hz and the sim ~55%, so at 2x they need more than the machine has, cycles close
+#: with reports missing and the excitation's plateaus are lost (calibrate refused 57 of 96
 #: segments so). The calibrate tool's time base is the driver's cycle counter either way.
 RATE_FACTOR = 1.0
 
@@ -63,6 +63,7 @@ def run_excitation(hand: SystemHand, plateau_s: float) -> RunExcitation.Result:
     return result.result().result
 
 
+@pytest.mark.timeout(900)   # the excitation alone is 275 s at real time
 def test_excite_record_calibrate_deploy_makes_the_estimates_clearly_better(tmp_path) -> None:
     sim = {'seed': 5, 'rate_factor': RATE_FACTOR, 'truth_rate_hz': 50.0}
     hand = SystemHand(driver={'calibration_file': "''"}, sim=sim)

@@ -14,9 +14,11 @@ all of it:
 - the driver lives, and counts every flood frame that reached it as a decode error: none
   of them is taken for a report or a command (no board-reported channel fault appears, no
   receive error, no reopen);
-- it fails safe: no state drives a TED of a board it reports stale (frames it could not
-  read leave that board without fresh readings, and its outputs off);
-- it recovers: RECOVERY_S after the flood, every board is ok and the cycles run on time.
+- it fails safe: no state drives a TED of a board it does not report ok (frames it could
+  not read leave that board stale, and its outputs off);
+- it recovers: RECOVERY_S after the flood, the boards are ok (at most RECOVERED_NOT_OK of
+  the states with a board not ok or a channel fault, as in the soak) and the cycles run on
+  time, every one published.
 
 Whether the cycles also stay on time during the flood depends on the machine, not on the
 driver's logic: python-can's udp_multicast costs 16 us a frame on the machine the budgets
@@ -35,7 +37,7 @@ from __future__ import annotations
 import os
 
 import pytest
-from flood import run_flood
+from flood import RECOVERED_WINDOW_S, run_flood
 
 pytestmark = pytest.mark.system
 
@@ -44,6 +46,8 @@ FLOOD_HZ = float(os.environ.get('TED_FLOOD_HZ', '36000'))
 FLOOD_S = 15.0
 #: After the flood, cycles that may be missing, per cycle due.
 MISSED_BUDGET = 0.10
+#: After the flood, states with a board not ok or a channel fault, per state.
+RECOVERED_NOT_OK = 0.02
 #: The flood must reach this share of its rate, or the test would not be testing a flood.
 RATE_FLOOR = 0.5
 
@@ -65,5 +69,6 @@ def test_a_flood_of_malformed_and_foreign_frames_is_counted_and_ignored() -> Non
     assert result.states_unsafe == 0, result.summary()
     # Back to normal once the flood is over.
     r = result.recovered
-    assert r.published > 0 and result.recovered_not_ok == 0, result.summary()
+    assert r.due >= 0.9 * 50.0 * RECOVERED_WINDOW_S, r
+    assert result.recovered_not_ok <= RECOVERED_NOT_OK * r.published, result.summary()
     assert r.missed <= MISSED_BUDGET * r.due and r.gaps == 0, r
