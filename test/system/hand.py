@@ -10,6 +10,7 @@ bus, and signals.
 from __future__ import annotations
 
 import math
+import os
 import signal
 import threading
 import time
@@ -54,11 +55,36 @@ class Seen:
     diagnostics: list[DiagnosticArray] = field(default_factory=list)
 
 
+def raise_priority(pid: int, nice: int = -5) -> bool:
+    """Give every thread of ``pid`` the nice value ``nice``; False if not permitted.
+
+    Linux keeps a nice value per thread (setpriority on a pid sets its main thread only),
+    so each of /proc/PID/task is set; threads started later inherit their creator's.
+    """
+    try:
+        for tid in os.listdir(f'/proc/{pid}/task'):
+            try:
+                os.setpriority(os.PRIO_PROCESS, int(tid), nice)
+            except ProcessLookupError:
+                pass                            # a thread that has just ended
+    except PermissionError:
+        return False
+    except FileNotFoundError:                   # the process has ended
+        return False
+    return True
+
+
 class SystemHand:
     """Sim + driver processes and a probe node; everything torn down by close()."""
 
     def __init__(self, driver: dict[str, Any] | None = None,
-                 sim: dict[str, Any] | None = None) -> None:
+                 sim: dict[str, Any] | None = None, priority: bool = False) -> None:
+        """``priority``: the sim and the driver run at nice -5 (see raise_priority), so that
+        a test of their behaviour does not measure how the scheduler shares 2 cores with the
+        probe, a recorder and whatever else runs (the sim stands for boards with processors
+        of their own, and a hardware driver is deployed with a raised priority)."""
+        self.priority = priority
+        self.prioritised = priority
         self.channel = f'239.{np.random.randint(80, 250)}.{np.random.randint(1, 250)}.' \
                        f'{np.random.randint(1, 250)}'
         self.can = {'can_interface': 'udp_multicast', 'can_channel': self.channel}
@@ -155,11 +181,18 @@ class SystemHand:
 
     def start_sim(self, **extra: Any) -> Proc:
         self.sim = Proc.executable('sim', *ros_args({**self.sim_params, **extra}))
+        self._prioritise(self.sim)
         return self.sim
 
     def start_driver(self, **extra: Any) -> Proc:
         self.driver = Proc.executable('driver', *ros_args({**self.driver_params, **extra}))
+        self._prioritise(self.driver)
         return self.driver
+
+    def _prioritise(self, proc: Proc) -> None:
+        # Right after the start: the threads the process starts later inherit the value.
+        if self.priority and not raise_priority(proc.popen.pid):
+            self.prioritised = False
 
     def start(self) -> SystemHand:
         self.start_sim()

@@ -16,7 +16,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from hand import AXES, SystemHand
+from hand import AXES, SystemHand, raise_priority  # noqa: F401 - re-exported
 from ted_array_msgs.msg import ArrayState
 
 #: Control cycles per second (the driver's estimation_rate_hz).
@@ -68,20 +68,6 @@ def _udp_sockets(pid: int, port: int) -> dict[int, int]:
 def udp_drops(pid: int, port: int = UDP_PORT) -> int:
     """Datagrams the kernel dropped for ``pid``'s UDP sockets on ``port`` (full buffer)."""
     return sum(_udp_sockets(pid, port).values())
-
-
-def raise_priority(pid: int, nice: int = -5) -> bool:
-    """Give every thread of ``pid`` the nice value ``nice``; False if not permitted.
-
-    Linux keeps a nice value per thread (setpriority on a pid sets its main thread only),
-    so each of /proc/PID/task is set; threads started later inherit their creator's.
-    """
-    try:
-        for tid in os.listdir(f'/proc/{pid}/task'):
-            os.setpriority(os.PRIO_PROCESS, int(tid), nice)
-    except PermissionError:
-        return False
-    return True
 
 
 _SYS_PIDFD_GETFD = 438          # x86_64 and aarch64 (asm-generic) alike
