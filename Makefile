@@ -11,13 +11,15 @@ BUILD_INPUTS := package.xml setup.py setup.cfg $(wildcard resource/*) \
     $(shell find ted_array_msgs config -type f 2>/dev/null)
 RUN := source scripts/env.sh &&
 
-.PHONY: help setup test lint bench demo clean
+.PHONY: help setup test lint bench profile demo clean
 
 help:
 	@echo "make setup   create .venv, build the ROS packages into install/ (idempotent)"
 	@echo "make demo    run the sim and the driver through a goal sequence (the main job)"
 	@echo "make test    lint and run the whole test suite in a private network namespace"
 	@echo "make bench   run the benchmarks, write bench/results.json"
+	@echo "make profile sample the driver against the sim (PROFILE_S=20 s, PROFILE_ARGS=--fd):"
+	@echo "             profile_output/driver.svg (flame graph) and where its CPU went"
 
 setup: $(STAMP_BUILD)
 
@@ -41,8 +43,12 @@ test: setup
 bench: setup
 	$(RUN) scripts/in_netns.sh python -m bench
 
+PROFILE_S ?= 20
+profile: setup
+	$(RUN) scripts/in_netns.sh python scripts/profile_driver.py --seconds $(PROFILE_S) $(PROFILE_ARGS)
+
 demo: setup
 	$(RUN) scripts/in_netns.sh python -m ted_array_driver.tools.demo $(DEMO_ARGS)
 
 clean:
-	rm -rf build install log $(VENV) bench/results.json
+	rm -rf build install log $(VENV) bench/results.json profile_output
