@@ -15,8 +15,7 @@ Per segment (vectorised over the batch of segments, row-major flat index
   nodes through the legs only (fill * k, the module's K; the capacity is the whole
   slab's, legs plus ceramics), Joule heat I^2 R spread uniformly through the thickness,
   Peltier heat alpha I T (T in kelvin) released at the top face and absorbed at the
-  bottom face while current flows (positive current heats the SMA side). Electrical input
-  I V = I^2 R + alpha I dT.
+  bottom one (positive current heats the SMA side); electrical input I^2 R + alpha I dT.
 - Bottom face to the brass plate through R_HE; top face to the wire through the contact
   conductance; wire through the foam to ambient; wire to its neighbours on the same axis
   through the free wire in the gaps (conductivity between martensite and austenite).
@@ -32,13 +31,11 @@ with the plate and ambient temperatures and the wire-to-wire heat held over the 
 the electrical heat sources held over the pulse: exact for any pulse width, and so are the
 heat flows into the plate and the foam integrated over the period. The nonlinear parts are
 explicit: current and Peltier heat use the junction temperatures at the start of the
-period (at full drive the top face moves ~2 K in the first period; against the same PWM
-resolved in ten 0.5 ms sub-steps the wire agrees within 0.25 K in transients and 0.1 K in
-steady state, worst near duty 0.4, within 0.001 K at duty 0.1), latent heat and
+period (at full drive the top face moves ~2 K in the first one; against ten 0.5 ms
+sub-steps the wire agrees within 0.25 K in transients, 0.1 K steady), latent heat and
 hysteresis are an exact enthalpy update of the wire after the linear step, and the plate
-is advanced exactly for the period's mean heat. So electrical energy in = heat to water +
-heat to ambient + stored energy, to rounding (1e-12 relative), and a step costs ~60 us
-for 12 x 8.
+is advanced exactly for the period's mean heat: electrical energy in = heat to water +
+heat to ambient + stored energy, to rounding.
 """
 
 from __future__ import annotations
