@@ -15,6 +15,10 @@ from std_srvs.srv import SetBool
 from ted_array_msgs.action import SetTendons
 from ted_array_msgs.msg import ArrayState, SegmentTemperatures, TendonGoals
 
+#: How long a new node's services and actions may take to show in the graph: a wait, not a
+#: measured time (one run in a fresh-clone `make test` took longer than 5 s).
+DISCOVERY_S = 30.0
+
 
 def wait_future(future, timeout_s: float = 20.0):
     deadline = time.monotonic() + timeout_s
@@ -55,7 +59,7 @@ def test_a_malformed_goal_message_changes_nothing(hand, axis, counts) -> None:
 
 def test_set_tendons_succeeds_when_the_tendon_has_its_count(hand) -> None:
     client = ActionClient(hand.probe, SetTendons, 'set_tendons')
-    assert client.wait_for_server(timeout_sec=5.0)
+    assert client.wait_for_server(timeout_sec=DISCOVERY_S)
     feedback = []
     handle = wait_future(client.send_goal_async(
         SetTendons.Goal(axis=[4], hot_segments=[2], timeout_s=30.0),
@@ -76,7 +80,7 @@ def test_set_tendons_succeeds_when_the_tendon_has_its_count(hand) -> None:
     SetTendons.Goal(axis=[0], hot_segments=[1], timeout_s=-1.0)])
 def test_an_invalid_action_goal_is_rejected(hand, goal) -> None:
     client = ActionClient(hand.probe, SetTendons, 'set_tendons')
-    assert client.wait_for_server(timeout_sec=5.0)
+    assert client.wait_for_server(timeout_sec=DISCOVERY_S)
     handle = wait_future(client.send_goal_async(goal))
     assert not handle.accepted
     assert not any(hand.states[-1].goal_hot_segments)
@@ -84,7 +88,7 @@ def test_an_invalid_action_goal_is_rejected(hand, goal) -> None:
 
 def test_enable_false_zeroes_every_duty_and_true_resumes(hand) -> None:
     client = hand.probe.create_client(SetBool, 'enable')
-    assert client.wait_for_service(timeout_sec=5.0)
+    assert client.wait_for_service(timeout_sec=DISCOVERY_S)
     pub = hand.probe.create_publisher(TendonGoals, 'tendon_goals', 10)
     pub.publish(TendonGoals(axis=list(range(12)), hot_segments=[8] * 12))
     hand.wait_for(lambda s: any(d > 0 for d in s.duty))
