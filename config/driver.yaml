@@ -37,6 +37,7 @@
     standby_margin_c: 5.0       # idle hot at Ms + margin, idle cold at As - margin
     phase_dwell_s: 0.3          # beyond a threshold this long before a segment counts as hot/cold
     # ROS interface
-    start_enabled: true         # outputs enabled at start (else wait for the enable service)
+    start_enabled: true         # outputs enabled on activation (else wait for the enable service)
+    autostart: true             # configure + activate at start; false: wait for a lifecycle manager
     action_timeout_s: 30.0      # default set_tendons timeout, s
     frame_id: ted_array

@@ -5,6 +5,13 @@ period at a time, paced to ``rate_factor`` times real time: it hands the host's 
 the bus to the emulated boards and sends their reports. The ROS side publishes the truth
 the way the seed's calibration thermocouples gave it (``reference_temperature``) and a
 richer ``truth`` topic, and offers the ``inject_fault`` service.
+
+The sim is the clock, as Gazebo is: every PWM period it publishes ``/clock`` (simulated
+time, from 0, before that period's frames go out). Nodes started with
+``use_sim_time:=true`` stamp with it; the sim itself, with ``use_sim_time:=true``, stamps
+its topics with its exact simulated time, so that truth, readings and state share one
+clock at any ``rate_factor``. The link faults and ``silent_boards`` take effect when set
+at run time; the other parameters are read-only.
 """
 
 from __future__ import annotations
@@ -12,11 +19,17 @@ from __future__ import annotations
 import math
 import threading
 import time
+from dataclasses import replace
 from typing import Any
 
 import can
 import numpy as np
+from builtin_interfaces.msg import Time
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
 from ted_array_msgs.msg import SegmentTemperatures, SimTruth
 from ted_array_msgs.srv import InjectFault
 
@@ -47,8 +60,8 @@ SIM_PARAMS: tuple[ParamSpec, ...] = (
               'in simulated time, Hz', minimum=1.0, maximum=200.0, read_only=True),
     ParamSpec('reference_noise_c', 'float', 'rms noise of the reference thermocouples, degC',
               minimum=0.0, maximum=5.0, read_only=True),
-    ParamSpec('silent_boards', 'int[]', 'boards that send nothing from the start (faults); '
-              '-1 = none', minimum=-1, maximum=11),
+    ParamSpec('silent_boards', 'int[]', 'boards that send nothing (faults; from the start, '
+              'or from when it is set); -1 = none', minimum=-1, maximum=11),
     ParamSpec('drop_probability', 'float', 'probability that a board frame is lost',
               minimum=0.0, maximum=1.0),
     ParamSpec('duplicate_probability', 'float', 'probability that a board frame is sent twice',
@@ -60,6 +73,28 @@ SIM_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('latency_s', 'float', 'latency added to every board frame, s', minimum=0.0,
               maximum=1.0),
 )
+#: The parameters this node owns; any other name (use_sim_time, qos_overrides.*) is rclpy's.
+OWNED_PARAMETERS = frozenset(spec.name for spec in SIM_PARAMS)
+#: QoS of /clock: rclcpp's ClockQoS (best effort, keep last 1), what rclpy's TimeSource
+#: subscribes with.
+CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+
+
+#: Parameter name -> LinkFaults field.
+LINK_FIELDS = {'drop_probability': 'drop', 'duplicate_probability': 'duplicate',
+               'reorder_probability': 'reorder', 'corrupt_probability': 'corrupt',
+               'latency_s': 'latency_s'}
+
+
+def link_faults(p: dict[str, Any]) -> LinkFaults:
+    """Return the link faults the parameters ``p`` ask for."""
+    return LinkFaults(**{f: p[name] for name, f in LINK_FIELDS.items()})
+
+
+def time_msg(time_s: float) -> Time:
+    """Return ``time_s`` (s, >= 0) as a builtin_interfaces/Time."""
+    ns = int(round(time_s * 1e9))
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
 class SimNode(Node):
@@ -70,15 +105,11 @@ class SimNode(Node):
         p = check_parameters(SIM_PARAMS, declare_from_specs(self, SIM_PARAMS, 'sim.yaml'))
         self.params = p
         self.rate_factor = float(p['rate_factor'])
-        link = LinkFaults(drop=p['drop_probability'], duplicate=p['duplicate_probability'],
-                          reorder=p['reorder_probability'], corrupt=p['corrupt_probability'],
-                          latency_s=p['latency_s'])
         self.sim = Simulation(axes=p['axes'], profile=Profile.FD if p['can_fd'] else
                               Profile.CLASSIC, seed=p['seed'], spread=p['spread'],
-                              link_faults=link)
-        for board in p['silent_boards']:
-            if board >= 0:
-                self.sim.inject(Fault.SILENT, board, None, 0.0, 0.0)
+                              link_faults=link_faults(p))
+        self._silent: set[int] = set()
+        self._set_silent_boards(p['silent_boards'])
         self._rng = np.random.default_rng(p['seed'] + 7919)
         self._lock = threading.Lock()        # guards self.sim between the two threads
         # No receive filters: python-can's recv(timeout=0) returns None at the first frame a
@@ -88,7 +119,10 @@ class SimNode(Node):
         self.reference_pub = self.create_publisher(
             SegmentTemperatures, 'reference_temperature', 10)
         self.truth_pub = self.create_publisher(SimTruth, 'truth', 10)
+        self.clock_pub = self.create_publisher(Clock, '/clock', CLOCK_QOS)
         self.create_service(InjectFault, 'inject_fault', self._on_inject_fault)
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
         self._truth_period_s = 1.0 / float(p['truth_rate_hz'])
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name='simulation', daemon=True)
@@ -115,6 +149,9 @@ class SimNode(Node):
                             sim.deliver(msg)
                     frames = sim.step()
                     sim_time = sim.time_s
+                    # Before the period's frames: a node stamping a report on arrival reads
+                    # the time of the period that sent it.
+                    self.clock_pub.publish(Clock(clock=time_msg(sim_time)))
                     if sim_time >= next_truth:
                         next_truth += self._truth_period_s
                         self._publish_truth()
@@ -140,7 +177,10 @@ class SimNode(Node):
     def _publish_truth(self) -> None:
         plant = self.sim.plant
         shape = self.sim.shape
-        stamp = self.get_clock().now().to_msg()
+        # Under use_sim_time the exact simulated time (what /clock says), else the wall clock.
+        clock = self.get_clock()
+        stamp = (time_msg(plant.time_s) if clock.ros_time_is_active
+                 else clock.now().to_msg())
         truth_c = plant.sma_temp_c
         reference = SegmentTemperatures()
         reference.header.stamp = stamp
@@ -164,6 +204,49 @@ class SimNode(Node):
         self.truth_pub.publish(truth)
 
     # -- ROS side ------------------------------------------------------------------------------
+
+    def _set_silent_boards(self, boards: list[int]) -> None:
+        """Silence exactly ``boards`` (-1 entries ignored); release the ones left out."""
+        wanted = {int(b) for b in boards if b >= 0} & set(range(self.sim.shape.axes))
+        for board in wanted - self._silent:
+            self.sim.inject(Fault.SILENT, board, None, 0.0, 0.0)
+        for board in self._silent - wanted:
+            self.sim.firmware.inject(Fault.SILENT, board, None, 0.0, -math.inf)
+        self._silent = wanted
+
+    def _owned_values(self) -> dict[str, Any]:
+        return {name: self.get_parameter(name).value for name in OWNED_PARAMETERS}
+
+    def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        changes = {p.name: p.value for p in params if p.name in OWNED_PARAMETERS}
+        if not changes:
+            return SetParametersResult(successful=True)    # use_sim_time etc.: rclpy's
+        try:
+            values = check_parameters(SIM_PARAMS, {**self._owned_values(), **changes})
+            link_faults(values)
+            if any(b >= self.sim.shape.axes for b in values['silent_boards']):
+                raise ConfigError(f'silent_boards: the sim has boards 0..'
+                                  f'{self.sim.shape.axes - 1}')
+        except (ConfigError, ValueError) as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, params: list[Parameter]) -> None:
+        changed = {p.name for p in params} & OWNED_PARAMETERS
+        if not changed:
+            return
+        p = check_parameters(SIM_PARAMS, self._owned_values())
+        # Only what was set: a latency or corruption from inject_fault stays otherwise.
+        fields = {f: getattr(link_faults(p), f) for name, f in LINK_FIELDS.items()
+                  if name in changed}
+        with self._lock:
+            self.sim.link.faults = replace(self.sim.link.faults, **fields)
+            if 'silent_boards' in changed:
+                self._set_silent_boards(p['silent_boards'])
+            faults = self.sim.link.faults
+        self.params = p
+        self.get_logger().info(f'link faults now {faults}, silent boards '
+                               f'{sorted(self._silent) or "none"}')
 
     def _on_inject_fault(self, request: InjectFault.Request,
                          response: InjectFault.Response) -> InjectFault.Response:

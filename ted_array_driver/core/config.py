@@ -213,8 +213,10 @@ DRIVER_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('phase_dwell_s', 'float', 'a segment is hot (cold) once its estimate has stayed '
               'beyond the threshold this long, s', minimum=0.0, maximum=5.0),
     # ROS interface
-    ParamSpec('start_enabled', 'bool', 'enable the outputs at start (else wait for the enable '
-              'service)', read_only=True),
+    ParamSpec('start_enabled', 'bool', 'enable the outputs on activation (else wait for the '
+              'enable service)', read_only=True),
+    ParamSpec('autostart', 'bool', 'configure and activate at start; false: wait unconfigured '
+              'for the lifecycle transitions (a lifecycle manager)', read_only=True),
     ParamSpec('action_timeout_s', 'float', 'default timeout of a set_tendons goal, s',
               minimum=0.1, maximum=600.0),
     ParamSpec('frame_id', 'str', 'frame_id of published headers', read_only=True),
@@ -248,6 +250,7 @@ class DriverConfig:
     safety: SafetyLimits
     segments: SegmentParams
     start_enabled: bool
+    autostart: bool
     action_timeout_s: float
     frame_id: str
     #: The parameter values this configuration was built from.
@@ -301,6 +304,7 @@ class DriverConfig:
                 dwell_s=float(v['phase_dwell_s']),
                 strategy=Strategy(v['strategy'])),
             start_enabled=bool(v['start_enabled']),
+            autostart=bool(v['autostart']),
             action_timeout_s=float(v['action_timeout_s']),
             frame_id=str(v['frame_id']),
             parameters=dict(v),

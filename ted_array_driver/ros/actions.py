@@ -2,7 +2,9 @@
 
 Each goal runs as a coroutine on the executor, woken after each control cycle with the
 newest cycle's state (on a busy executor a cycle may be skipped, never repeated); what the
-core is told goes through the host's lock.
+core is told goes through the host's lock. Goals are accepted only while the driver is
+active (lifecycle), and end when it is deactivated (the host's ``next_cycle`` then gives
+None).
 """
 
 from __future__ import annotations
@@ -38,9 +40,12 @@ class ActionHost(Protocol):
     """What the actions need of the driver node."""
 
     lock: threading.Lock
-    core: ArrayDriver
-    config: DriverConfig
+    core: ArrayDriver | None
+    config: DriverConfig | None
     shape: ArrayShape
+
+    @property
+    def is_active(self) -> bool: ...
 
     def next_cycle(self) -> Future: ...
 
@@ -95,6 +100,9 @@ class SetTendonsServer:
         except ValueError as exc:
             self._host.get_logger().warn(f'set_tendons goal rejected: {exc}')
             return GoalResponse.REJECT
+        if not self._host.is_active:
+            self._host.get_logger().warn('set_tendons goal rejected: the driver is not active')
+            return GoalResponse.REJECT
         return GoalResponse.ACCEPT
 
     async def _execute(self, handle: ServerGoalHandle) -> SetTendons.Result:
@@ -103,18 +111,27 @@ class SetTendonsServer:
         axes = list(bytes(goal.axis))
         counts = list(bytes(goal.hot_segments))
         started = time.monotonic()
-        timeout = goal.timeout_s or host.config.action_timeout_s
         result = SetTendons.Result()
+        core, config = host.core, host.config
+        if core is None or config is None or not host.is_active:
+            handle.abort()
+            result.success, result.message = False, 'the driver is not active'
+            return result
+        timeout = goal.timeout_s or config.action_timeout_s
         for a in axes:
             previous = self._owner.get(a)
             if previous is not None and previous.is_active:
                 previous.abort()     # superseded; its execute loop notices and returns
             self._owner[a] = handle
         with host.lock:
-            host.core.set_goals(axes, counts)
+            core.set_goals(axes, counts)
         failing = Persistence()
         while True:
             state = await host.next_cycle()
+            if state is None:               # deactivated: the outputs are off
+                handle.abort()
+                result.success, result.message = False, 'the driver was deactivated'
+                return result
             if any(int(state.goal[a]) != c for a, c in zip(axes, counts, strict=True)):
                 # A cycle computed before the goal was set (or after another client changed
                 # it): not evidence either way.
@@ -130,7 +147,7 @@ class SetTendonsServer:
                 return result
             if handle.is_cancel_requested:
                 with host.lock:
-                    host.core.set_goals(axes, reached_counts)   # stay where we are
+                    core.set_goals(axes, reached_counts)   # stay where we are
                 handle.canceled()
                 result.success = False
                 result.message = 'canceled'
@@ -188,8 +205,11 @@ class ExcitationServer:
         except (ValueError, ConfigError) as exc:
             host.get_logger().warn(f'run_excitation goal rejected: {exc}')
             return GoalResponse.REJECT
+        if not host.is_active:
+            host.get_logger().warn('run_excitation goal rejected: the driver is not active')
+            return GoalResponse.REJECT
         with host.lock:
-            busy = host.core.excitation is not None
+            busy = host.core is not None and host.core.excitation is not None
         if busy:
             host.get_logger().warn('run_excitation goal rejected: a program is running')
             return GoalResponse.REJECT
@@ -197,25 +217,34 @@ class ExcitationServer:
 
     async def _execute(self, handle: ServerGoalHandle) -> RunExcitation.Result:
         host = self._host
-        program = ExcitationProgram(host.shape, host.config.estimation_rate_hz,
+        result = RunExcitation.Result()
+        core, config = host.core, host.config
+        if core is None or config is None or not host.is_active:
+            handle.abort()
+            result.success, result.message = False, 'the driver is not active'
+            return result
+        program = ExcitationProgram(host.shape, config.estimation_rate_hz,
                                     self.params_of(handle.request),
                                     seed=int(handle.request.seed))
         with host.lock:
-            host.core.start_excitation(program)
+            core.start_excitation(program)
         started = time.monotonic()
         failing = Persistence()
-        result = RunExcitation.Result()
         host.get_logger().info(f'calibration excitation: {program.duration_s:.0f} s, record '
                                'readings and reference_temperature now')
         while True:
             state = await host.next_cycle()
             elapsed = time.monotonic() - started
             result.elapsed = duration_of(elapsed)
+            if state is None:               # deactivated: the program was stopped
+                handle.abort()
+                result.success, result.message = False, 'the driver was deactivated'
+                return result
             with host.lock:
-                running = host.core.excitation is program
+                running = core.excitation is program
             if handle.is_cancel_requested:
                 with host.lock:
-                    host.core.stop_excitation()
+                    core.stop_excitation()
                 handle.canceled()
                 result.success, result.message = False, 'canceled'
                 return result
@@ -230,7 +259,7 @@ class ExcitationServer:
             # identification skips: only a lasting fault ends the program.
             if failing.update(not state.enabled or bool(stale), elapsed):
                 with host.lock:
-                    host.core.stop_excitation()
+                    core.stop_excitation()
                 handle.abort()
                 result.success = False
                 result.message = ('outputs disabled' if not state.enabled

@@ -1,6 +1,17 @@
 """The driver node: the ROS 2 shell around :class:`ted_array_driver.core.cycle.ArrayDriver`.
 
-`ros2 run ted_array_driver driver`. Two threads:
+`ros2 run ted_array_driver driver`. A managed (lifecycle) node, as ros2_socketcan's and
+ros2_canopen's drivers are:
+
+* **configure**: validate the parameters, load the calibration, open the bus, start the
+  control thread and see which boards answer; every board stays disabled;
+* **activate**: re-arm the boards and enable the outputs (``start_enabled``);
+* **deactivate**: every output off at once and the boards disabled; the bus stays open and
+  the state is still published; goals end;
+* **cleanup**: close the bus; **shutdown** (from any state) leaves every board disabled.
+
+``autostart`` (default true) runs configure and activate at start, so that the driver
+comes up controlling as an unmanaged node would. Two threads while configured:
 
 * the control thread owns the bus (:class:`ted_array_driver.io.can_link.CanLink`): it
   receives every frame, feeds the core, sends a cycle's duty commands the moment its last
@@ -8,10 +19,13 @@
   the latency from readings to commands is not at the mercy of the executor, and a cycle
   costs the executor nothing (handing each cycle over through a guard condition cost the
   executor's wait-set and task machinery ~15% of a core on this machine);
-* the executor thread serves the subscriptions, services, actions, parameters and the
-  1 Hz /diagnostics; it is woken per cycle only while an action waits for cycles.
+* the executor thread serves the subscriptions, services, actions, parameters, the
+  transitions and the 1 Hz /diagnostics; it is woken per cycle only while an action waits
+  for cycles.
 
-Both reach the core only under one lock; the core itself is single-threaded code.
+Both reach the core only under one lock; the core itself is single-threaded code. Safety
+timing (staleness, watchdog feeding, action timeouts, /diagnostics) runs on the steady
+clock; stamps are the node's clock (sim time under ``use_sim_time``).
 """
 
 from __future__ import annotations
@@ -29,7 +43,8 @@ import can
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.node import Node
+from rclpy.clock import Clock, ClockType
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from rclpy.task import Future
 from sensor_msgs.msg import Temperature
@@ -48,7 +63,7 @@ from ted_array_driver.ros.actions import ExcitationServer, SetTendonsServer
 from ted_array_driver.ros.diagnostics import LinkSnapshot, diagnostics
 from ted_array_driver.ros.messages import cycle_messages, goals_of, segment_values, stamp_of
 from ted_array_driver.ros.params import declare_from_specs
-from ted_array_driver.ros.run import run
+from ted_array_driver.ros.run import StartupError, run
 
 #: Cycle latencies kept for the statistics in /diagnostics.
 LATENCY_WINDOW = 2000
@@ -57,6 +72,13 @@ TIMER_PERIOD_S = HEARTBEAT_INTERVAL_S
 #: GIL switch interval of the driver process, s (Python's default is 5 ms): the control
 #: thread must not wait behind a callback running on the executor's.
 GIL_SWITCH_INTERVAL_S = 0.0005
+#: Configure waits this long for every board to answer, s (50 report periods); boards that
+#: answer later are taken up when they do.
+BOARD_WAIT_S = 1.0
+#: The parameters this node owns; any other name (use_sim_time, qos_overrides.*) is rclpy's.
+OWNED_PARAMETERS = frozenset(spec.name for spec in DRIVER_PARAMS)
+#: What a failed configure can raise: bad parameters, calibration, bus.
+CONFIGURE_ERRORS = (ConfigError, CalibrationError, can.CanError, OSError, ValueError)
 
 
 def settle_memory() -> None:
@@ -72,18 +94,25 @@ def settle_memory() -> None:
     gc.freeze()
 
 
-class DriverNode(Node):
+class DriverNode(LifecycleNode):
     """Talks to the boards, estimates and controls every segment, serves the hand controller."""
 
     def __init__(self, bus_factory: BusFactory = open_bus, freeze_gc: bool = False,
                  **kwargs: Any) -> None:
         super().__init__('ted_array_driver', **kwargs)
-        self.config = DriverConfig.from_parameters(
-            declare_from_specs(self, DRIVER_PARAMS, 'driver.yaml'))
-        cfg = self.config
-        self.core = ArrayDriver(cfg, self._load_calibration(), time.monotonic())
-        self.shape = self.core.shape
+        self._bus_factory = bus_factory
+        values = declare_from_specs(self, DRIVER_PARAMS, 'driver.yaml')
+        # axes is read-only: the shape is known (and checked again at configure).
+        self.shape = ArrayShape(int(values['axes']), SEGMENTS_PER_AXIS)
         self.lock = threading.Lock()             # guards self.core
+        # Set by configure, cleared by cleanup; the config follows parameter changes.
+        self.config: DriverConfig | None = None
+        self.core: ArrayDriver | None = None
+        self.link: CanLink | None = None
+        self._active = False
+        #: The reason of the last failed transition ('' after a successful one).
+        self.transition_error = ''
+        self._thread: threading.Thread | None = None
         # The actions wait for cycles on the executor (next_cycle): woken, only while one
         # waits, with the newest state.
         self._cycle_waiters: list[Future] = []
@@ -97,9 +126,7 @@ class DriverNode(Node):
         self._last_foreign: can.Message | None = None
         self._foreign_after = -1         # the core's decode_errors when it was rejected
         self._latencies_ms: collections.deque[float] = collections.deque(maxlen=LATENCY_WINDOW)
-        logger = self.get_logger()
-        self.link = CanLink(cfg.can, bus_factory, warn=logger.warn, error=logger.error)
-        self.link.open()
+        self._frame_id = ''
 
         self.state_pub = self.create_publisher(ArrayState, 'state', 10)
         self.temperature_pub = self.create_publisher(SegmentTemperatures, 'temperature', 10)
@@ -109,35 +136,163 @@ class DriverNode(Node):
         self.create_subscription(TendonGoals, 'tendon_goals', self._on_goals, 10)
         self.create_subscription(SegmentTemperatures, 'setpoint_override', self._on_override, 10)
         self._reference_sub: Any = None
-        self._follow_feedback_mode()
         self.create_service(SetBool, 'enable', self._on_enable)
         self.set_tendons = SetTendonsServer(self, self)
         self.excitation = ExcitationServer(self, self)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.create_timer(1.0, self._publish_diagnostics)
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+        # On the steady clock: under use_sim_time without /clock a ROS-clock timer never fires.
+        self.create_timer(1.0, self._publish_diagnostics,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         if freeze_gc:
             settle_memory()      # before the first frame: the boards' watchdog starts with it
-        with self.lock:
-            frames = self.core.set_enabled(cfg.start_enabled)
-        self.link.send(frames)
         sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
+        if values['autostart']:
+            for transition in (self.trigger_configure, self.trigger_activate):
+                if transition() != TransitionCallbackReturn.SUCCESS:
+                    raise StartupError(f'autostart failed: {self.transition_error}')
+
+    @property
+    def is_active(self) -> bool:
+        """Whether the node is in the active state (outputs may be enabled)."""
+        return self._active
+
+    # -- lifecycle transitions ----------------------------------------------------------------
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        try:
+            self._configure()
+        except CONFIGURE_ERRORS as exc:
+            self._teardown()
+            return self._failed('configure', exc)
+        self.transition_error = ''
+        return super().on_configure(state)
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        assert self.core is not None and self.link is not None and self.config is not None
+        with self.lock:
+            core = self.core
+            # Hold every tendon where it is: a goal given before deactivation does not move
+            # anything now.
+            if self._newest is not None:
+                core.set_goals(np.arange(self.shape.axes), self._newest.hot_segments)
+            frames = core.set_enabled(self.config.start_enabled)
+            self._active = True
+        self.link.send(frames)
+        self.get_logger().info('active: outputs ' + (
+            'enabled' if self.config.start_enabled else 'disabled until the enable service'))
+        return super().on_activate(state)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._disable()
+        self.get_logger().info('inactive: every output off, boards disabled; state published')
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._teardown()
+        self.get_logger().info('unconfigured: bus closed')
+        return super().on_cleanup(state)
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._teardown()
+        return super().on_shutdown(state)
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._teardown()
+        return TransitionCallbackReturn.SUCCESS
+
+    def _failed(self, transition: str, exc: BaseException) -> TransitionCallbackReturn:
+        self.transition_error = str(exc)
+        self.get_logger().error(f'{transition} failed: {exc}')
+        return TransitionCallbackReturn.FAILURE
+
+    def _configure(self) -> None:
+        """Build everything from the parameters; raise one of CONFIGURE_ERRORS on failure."""
+        config = DriverConfig.from_parameters(self._owned_values())
+        core = ArrayDriver(config, self._load_calibration(config), time.monotonic())
+        frames = core.set_enabled(False)         # inactive: every board disabled
+        logger = self.get_logger()
+        link = CanLink(config.can, self._bus_factory, warn=logger.warn, error=logger.error)
+        link.open()
+        with self.lock:
+            self.config, self.core, self.link = config, core, link
+            self._frame_id = config.frame_id
+            self._newest = self._delivered = None
+            self.foreign_ids, self._last_foreign, self._foreign_after = 0, None, -1
+            self._latencies_ms.clear()
+        self._follow_feedback_mode()
+        link.send(frames)
+        self._stop.clear()
         self._thread = threading.Thread(target=self._control_loop, name='control',
                                         daemon=True)
         self._thread.start()
-        if not cfg.calibration_file:
-            self.get_logger().warn(
+        if not config.calibration_file:
+            logger.warn(
                 "no calibration_file: using the seed's b_ss = 98.4 degC/V and d_ss = 7.37 "
                 "degC/A^2 for every segment; estimates will be off by the segments' spread")
-        self.get_logger().info(
-            f'driver up: {cfg.axes} boards on {cfg.can.interface}:{cfg.can.channel} '
-            f'({self.core.profile.value}, {cfg.estimation_rate_hz:g} Hz, bus load '
-            f'{100 * self.core.bus_load:.0f}%), feedback {cfg.feedback}, '
-            f'{"enabled" if self.core.enabled else "disabled"}')
+        answering = self._wait_for_boards(BOARD_WAIT_S)
+        silent = [a for a in range(config.axes) if a not in answering]
+        logger.info(
+            f'configured: {config.axes} boards on {config.can.interface}:{config.can.channel} '
+            f'({core.profile.value}, {config.estimation_rate_hz:g} Hz, bus load '
+            f'{100 * core.bus_load:.0f}%), feedback {config.feedback}; '
+            f'{len(answering)} of {config.axes} boards answer')
+        if silent:
+            logger.warn(f'board(s) {", ".join(map(str, silent))} do not answer within '
+                        f'{BOARD_WAIT_S:g} s: check power and wiring (taken up when they do)')
+
+    def _wait_for_boards(self, timeout_s: float) -> list[int]:
+        """Wait until every board has reported (at most ``timeout_s``); return those that did."""
+        assert self.core is not None
+        deadline = time.monotonic() + timeout_s
+        while True:
+            with self.lock:
+                seen = np.isfinite(self.core.last_seen_s)
+            if seen.all() or time.monotonic() >= deadline:
+                return [int(a) for a in np.flatnonzero(seen)]
+            time.sleep(0.01)
+
+    def _disable(self) -> None:
+        """Every output off at once, boards disabled, goals ended (the bus stays open)."""
+        with self.lock:
+            self._active = False
+            core = self.core
+            frames = core.set_enabled(False) if core is not None else []
+            if core is not None:
+                core.stop_excitation()
+        if self.link is not None:
+            self.link.send(frames)
+        self._end_waiters()
+
+    def _teardown(self) -> None:
+        """Disable every board, stop the control thread, close the bus (idempotent)."""
+        self._disable()
+        self._stop.set()
+        if self._thread is not None and self._thread.is_alive():
+            self._thread.join(timeout=2.0)
+        self._thread = None
+        link = self.link
+        if link is not None and link.is_open:
+            # The control thread has stopped: this is the last word the boards hear. Disable
+            # every board (zero duty, OutputsEnabled=0, Enable=0): stopped, not abandoned to
+            # its watchdog.
+            with self.lock:
+                frames = self.core.set_enabled(False) if self.core is not None else []
+            link.send(frames)
+        if link is not None:
+            link.close()
+        with self.lock:
+            self.core = self.link = self.config = None
+        if self._reference_sub is not None:
+            self.destroy_subscription(self._reference_sub)
+            self._reference_sub = None
 
     # -- setup ------------------------------------------------------------------------------
 
-    def _load_calibration(self) -> EstimatorParams:
-        cfg = self.config
+    def _owned_values(self) -> dict[str, Any]:
+        return {name: self.get_parameter(name).value for name in OWNED_PARAMETERS}
+
+    def _load_calibration(self, cfg: DriverConfig) -> EstimatorParams:
         shape = ArrayShape(cfg.axes, SEGMENTS_PER_AXIS)
         if not cfg.calibration_file:
             return Calibration.seed_default(shape, cfg.estimation_rate_hz).params
@@ -152,6 +307,8 @@ class DriverNode(Node):
     def _control_loop(self) -> None:
         core = self.core
         link = self.link
+        assert core is not None and link is not None
+        clock = self.get_clock()
         # Every id the codec knows (board reports, and host frames, which the core counts
         # as another host's): anything else is rejected here, by a set lookup, without the
         # lock, the codec and its error message (a babbling node must not cost a cycle).
@@ -191,9 +348,10 @@ class DriverNode(Node):
                 self._latencies_ms.append(1e3 * (time.monotonic() - now))
             link.send(frames)
             if results:
-                # The offset from the monotonic clock (the core's) to the wall clock (ROS
-                # time), read back to back: stamps then follow the cycles' own times.
-                offset_ns = time.time_ns() - time.monotonic_ns()
+                # The offset from the monotonic clock (the core's) to the node's clock (the
+                # wall clock, or sim time under use_sim_time), read back to back: stamps then
+                # follow the cycles' own times.
+                offset_ns = clock.now().nanoseconds - time.monotonic_ns()
                 try:
                     for result in results:
                         self._publish(result.state, offset_ns)
@@ -206,12 +364,13 @@ class DriverNode(Node):
 
     # -- publishing (on the control thread, once the commands are out) -----------------------
 
-    def _publish(self, s: CycleState, wall_offset_ns: int) -> None:
+    def _publish(self, s: CycleState, clock_offset_ns: int) -> None:
         # Stamp: when the cycle's readings were in (the control thread's monotonic clock,
-        # mapped to the wall clock), so that readings line up with other recordings (the
-        # reference thermocouples).
-        stamp = stamp_of(int(s.time_s * 1e9) + wall_offset_ns)
-        out = cycle_messages(s, self.shape, stamp, self.config.frame_id)
+        # mapped to the node's clock: the wall clock, or sim time under use_sim_time), so that
+        # readings line up with other recordings (the reference thermocouples, the sim's
+        # truth). Never negative: sim time before the first /clock is 0.
+        stamp = stamp_of(max(0, int(s.time_s * 1e9) + clock_offset_ns))
+        out = cycle_messages(s, self.shape, stamp, self._frame_id)
         self.state_pub.publish(out.state)
         self.temperature_pub.publish(out.temperature)
         self.readings_pub.publish(out.readings)
@@ -243,30 +402,45 @@ class DriverNode(Node):
     def _publish_diagnostics(self) -> None:
         p50, p99 = self.latency_stats_ms()
         with self.lock:
+            core, link = self.core, self.link
+            if core is None or link is None:
+                return                  # unconfigured: no bus to report on
             reason = ''
             if self._last_foreign is not None and (
-                    self._foreign_after == self.core.counters.decode_errors):
-                reason = self._reason(self._last_foreign)   # the newest error was one of ours
+                    self._foreign_after == core.counters.decode_errors):
+                reason = self._reason(core, self._last_foreign)  # the newest error was ours
             extra = LinkSnapshot(self.foreign_ids, reason, p50, p99)
-            diag = diagnostics(self.get_name(), self.core, self.link, extra, time.monotonic(),
+            diag = diagnostics(self.get_name(), core, link, extra, time.monotonic(),
                                self.get_clock().now())
         self.diagnostics_pub.publish(diag)
 
-    def _reason(self, msg: can.Message) -> str:
+    @staticmethod
+    def _reason(core: ArrayDriver, msg: can.Message) -> str:
         """Return the codec's reason for rejecting ``msg`` (built at 1 Hz, not per frame)."""
         try:
-            self.core.codec.decode(msg)
+            core.codec.decode(msg)
         except ProtocolError as exc:
             return str(exc)
         return ''
 
     # -- ROS inputs -------------------------------------------------------------------------------
 
+    def _commandable(self, topic: str) -> ArrayDriver | None:
+        """Return the core if commands are taken now (active), else warn and return None."""
+        core = self.core
+        if core is None or not self._active:
+            self.get_logger().warn(f'{topic} ignored: the driver is not active',
+                                   throttle_duration_sec=5.0)
+            return None
+        return core
+
     def _on_goals(self, msg: TendonGoals) -> None:
         try:
             axes, counts = goals_of(msg)
             with self.lock:
-                self.core.set_goals(axes, counts)
+                core = self._commandable('tendon_goals')
+                if core is not None:
+                    core.set_goals(axes, counts)
         except ValueError as exc:
             self.get_logger().warn(f'tendon_goals rejected: {exc}')
 
@@ -274,7 +448,9 @@ class DriverNode(Node):
         try:
             values = segment_values(msg, self.shape)
             with self.lock:
-                self.core.set_override(values)
+                core = self._commandable('setpoint_override')
+                if core is not None:
+                    core.set_override(values)
         except ValueError as exc:
             self.get_logger().warn(f'setpoint_override rejected: {exc}')
 
@@ -282,36 +458,65 @@ class DriverNode(Node):
         try:
             values = segment_values(msg, self.shape)
             with self.lock:
-                self.core.set_reference(values, time.monotonic())
+                if self.core is not None:
+                    self.core.set_reference(values, time.monotonic())
         except ValueError as exc:
             self.get_logger().warn(f'reference_temperature rejected: {exc}',
                                    throttle_duration_sec=5.0)
 
     def _on_enable(self, request: SetBool.Request, response: SetBool.Response
                    ) -> SetBool.Response:
+        enable = bool(request.data)
         with self.lock:
-            frames = self.core.set_enabled(bool(request.data))
-        self.link.send(frames)
+            core, link = self.core, self.link
+            # Inactive, the outputs are off already; only activation turns them on.
+            refused = core is None or link is None or (enable and not self._active)
+            frames = [] if refused or core is None else core.set_enabled(enable)
+        if refused:
+            response.success = False
+            response.message = ('the driver is not active: activate it (lifecycle) to enable '
+                                'the outputs' if core is not None else
+                                'the driver is not configured: no bus')
+            self.get_logger().warn(f'enable {enable} refused: {response.message}')
+            return response
+        assert link is not None
+        link.send(frames)
         response.success = True
-        response.message = 'outputs enabled' if request.data else 'outputs disabled'
+        response.message = 'outputs enabled' if enable else 'outputs disabled'
         self.get_logger().info(response.message)
         return response
 
-    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+    # -- parameters: validated whole in the on-set callback, applied in the post-set one -----
+
+    def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        changes = {p.name: p.value for p in params if p.name in OWNED_PARAMETERS}
+        if not changes:
+            return SetParametersResult(successful=True)    # use_sim_time etc.: rclpy's
         try:
-            config = self.config.with_changes(**{p.name: p.value for p in params})
-            with self.lock:
-                self.core.set_config(config)
+            DriverConfig.from_parameters({**self._owned_values(), **changes})
         except ConfigError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
-        self.config = config
-        self._follow_feedback_mode()
         return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, params: list[Parameter]) -> None:
+        if not any(p.name in OWNED_PARAMETERS for p in params):
+            return
+        with self.lock:
+            if self.core is None:
+                return              # unconfigured: configure reads the parameters
+            try:
+                config = DriverConfig.from_parameters(self._owned_values())
+                self.core.set_config(config)
+            except ConfigError as exc:      # validated already: a bug if it happens
+                self.get_logger().error(f'parameter change not applied: {exc}')
+                return
+            self.config = config
+        self._follow_feedback_mode()
 
     def _follow_feedback_mode(self) -> None:
         # The reference thermocouples are only listened to when they are the feedback (the
         # seed's comparison experiment): 96 floats at 50 Hz are not free.
-        wanted = self.config.feedback == 'reference'
+        wanted = self.config is not None and self.config.feedback == 'reference'
         if wanted and self._reference_sub is None:
             self._reference_sub = self.create_subscription(
                 SegmentTemperatures, 'reference_temperature', self._on_reference, 10)
@@ -322,29 +527,42 @@ class DriverNode(Node):
     # -- the actions' clock: one wake-up per cycle ------------------------------------------
 
     def next_cycle(self) -> Future:
-        """Return a future done with the newest cycle's state once the next is published."""
+        """Return a future done with the newest cycle's state once the next is published.
+
+        Done with None at once while the node is not active (and for every waiter when it
+        is deactivated): the goals waiting on it end.
+        """
         future = Future()
+        if not self._active:
+            future.set_result(None)
+            return future
         with self._waiters_lock:
             self._cycle_waiters.append(future)
         return future
 
+    def _end_waiters(self) -> None:
+        with self._waiters_lock:
+            waiters, self._cycle_waiters = self._cycle_waiters, []
+        for future in waiters:
+            if not future.done():
+                future.set_result(None)
+
     # -- shutdown ---------------------------------------------------------------------------------
 
     def shutdown(self) -> None:
-        """Zero every output, then close the bus (SIGINT, SIGTERM, destruction)."""
-        self._stop.set()
-        if self._thread.is_alive():
-            self._thread.join(timeout=2.0)
-        if self.link.is_open:
-            # Disable every board (zero duty, OutputsEnabled=0, Enable=0): stopped, not
-            # abandoned to its watchdog.
-            with self.lock:
-                frames = self.core.set_enabled(False)
-            self.link.send(frames)
-        self.link.close()
+        """Disable every board, then close the bus (SIGINT, SIGTERM, destruction).
+
+        Through the lifecycle's shutdown transition while the context is up; directly (the
+        same work) once rclpy has shut it down on a signal.
+        """
+        if self.context.ok():
+            try:
+                self.trigger_shutdown()
+            except Exception as exc:  # noqa: BLE001 - already finalized, or the context went
+                self.get_logger().debug(f'shutdown transition: {exc}')
+        self._teardown()
 
 
 def main(args: list[str] | None = None) -> None:
     """Entry point of ``ros2 run ted_array_driver driver``."""
-    run(functools.partial(DriverNode, freeze_gc=True), args,
-        fatal=(ConfigError, CalibrationError, can.CanError, OSError))
+    run(functools.partial(DriverNode, freeze_gc=True), args, fatal=CONFIGURE_ERRORS)

@@ -12,13 +12,18 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 
 
+class StartupError(RuntimeError):
+    """A managed node that could not bring itself up (``autostart``): the reason is logged."""
+
+
 def run(factory: Callable[[], Node], args: list[str] | None = None,
         fatal: tuple[type[BaseException], ...] = ()) -> None:
     """Create the node, spin it until shutdown, then ``node.shutdown()`` and destroy it.
 
     ``fatal`` exceptions raised while creating the node (bad parameters, a missing
-    calibration, a bus that cannot be opened) are logged in one line and exit with code 2,
-    without a traceback.
+    calibration, a bus that cannot be opened) and :class:`StartupError` (a managed node's
+    autostart transition failed) are logged in one line and exit with code 2, without a
+    traceback.
     """
     try:
         rclpy.init(args=args)
@@ -37,7 +42,7 @@ def run(factory: Callable[[], Node], args: list[str] | None = None,
         # wait set (ros2/rclpy#1166): that is a shutdown, not an error.
         if rclpy.ok():
             raise
-    except (*fatal, ParameterException) as exc:
+    except (*fatal, ParameterException, StartupError) as exc:
         # ParameterException: a --ros-args value of the wrong type or out of its range.
         rclpy.logging.get_logger('ted_array_driver').fatal(str(exc))
         raise SystemExit(2) from None

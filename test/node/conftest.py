@@ -21,15 +21,16 @@ from ted_array_sim.node import SimNode
 
 
 class Hand:
-    """Sim + driver + a probe node spinning in a background executor."""
+    """Sim (unless ``sim_params`` is None) + driver + a probe node spinning in a background
+    executor, on a virtual CAN channel of their own (``channel``)."""
 
     def __init__(self, context: Context, driver_params: dict[str, Any],
-                 sim_params: dict[str, Any], bus_factory: BusFactory = open_bus) -> None:
-        channel = f'node_test_{uuid.uuid4().hex[:8]}'
-        common = {'can_interface': 'virtual', 'can_channel': channel}
-        self.sim = SimNode(context=context, parameter_overrides=[
-            Parameter(k, value=v) for k, v in {**common, 'rate_factor': 3.0,
-                                               **sim_params}.items()])
+                 sim_params: dict[str, Any] | None, bus_factory: BusFactory = open_bus) -> None:
+        self.channel = f'node_test_{uuid.uuid4().hex[:8]}'
+        common = {'can_interface': 'virtual', 'can_channel': self.channel}
+        self.sim = None if sim_params is None else SimNode(
+            context=context, parameter_overrides=[Parameter(k, value=v) for k, v in {
+                **common, 'rate_factor': 3.0, **sim_params}.items()])
         self.driver = DriverNode(bus_factory, context=context, parameter_overrides=[
             Parameter(k, value=v) for k, v in {**common, **driver_params}.items()])
         self.probe = Node('probe', context=context)
@@ -37,7 +38,8 @@ class Hand:
         self.probe.create_subscription(ArrayState, 'state', self.states.append, 100)
         self.executor = MultiThreadedExecutor(num_threads=2, context=context)
         for node in (self.sim, self.driver, self.probe):
-            self.executor.add_node(node)
+            if node is not None:
+                self.executor.add_node(node)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
@@ -63,8 +65,9 @@ class Hand:
         self._thread.join(timeout=5.0)
         self.executor.shutdown(timeout_sec=2.0)
         for node in (self.driver, self.sim):
-            node.shutdown()
-            node.destroy_node()
+            if node is not None:
+                node.shutdown()
+                node.destroy_node()
         self.probe.destroy_node()
 
 
@@ -73,8 +76,8 @@ def hand_factory(context: Context) -> Iterator[Callable[..., Hand]]:
     hands: list[Hand] = []
 
     def make(driver: dict[str, Any] | None = None, sim: dict[str, Any] | None = None,
-             bus_factory: BusFactory = open_bus) -> Hand:
-        hand = Hand(context, driver or {}, sim or {}, bus_factory)
+             bus_factory: BusFactory = open_bus, with_sim: bool = True) -> Hand:
+        hand = Hand(context, driver or {}, (sim or {}) if with_sim else None, bus_factory)
         hands.append(hand)
         return hand
 

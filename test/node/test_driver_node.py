@@ -157,3 +157,59 @@ def test_parameters_are_declared_with_descriptions_and_ranges(hand) -> None:
     assert desc.description and desc.type == ParameterType.PARAMETER_DOUBLE
     assert desc.floating_point_range[0].from_value == 0.0
     assert hand.driver.describe_parameter('can_interface').read_only
+
+
+def test_use_sim_time_can_be_set_on_the_running_driver(hand) -> None:
+    result = hand.driver.set_parameters([Parameter('use_sim_time', value=True)])[0]
+    assert result.successful, result.reason
+    assert hand.driver.get_clock().ros_time_is_active
+    # The sim publishes /clock: the stamps follow simulated time from now on.
+    hand.wait_for(lambda s: abs(s.header.stamp.sec + 1e-9 * s.header.stamp.nanosec
+                                - hand.sim.sim.time_s) < 0.5, 5.0)
+
+
+@pytest.mark.parametrize('changes, reason', [
+    ([('kp_per_c', 0.05), ('hot_setpoint_c', 115.0)], 'below max_temp_c'),
+    ([('use_sim_time', True), ('feedback', 'psychic')], 'one of'),
+])
+def test_an_invalid_change_is_rejected_whole_with_its_reason(hand, changes, reason) -> None:
+    before = {name: hand.driver.get_parameter(name).value for name, _ in changes}
+    result = hand.driver.set_parameters_atomically(
+        [Parameter(name, value=value) for name, value in changes])
+    assert not result.successful and re.search(reason, result.reason), result.reason
+    assert {name: hand.driver.get_parameter(name).value for name, _ in changes} == before
+    assert not hand.driver.get_clock().ros_time_is_active
+    assert hand.driver.core.controller.params.kp_per_c == before.get('kp_per_c', 0.08)
+
+
+def test_under_use_sim_time_without_a_clock_diagnostics_are_still_published(
+        hand_factory) -> None:
+    from diagnostic_msgs.msg import DiagnosticArray
+    hand = hand_factory(driver={'use_sim_time': True}, with_sim=False)
+    received: list[DiagnosticArray] = []
+    hand.probe.create_subscription(DiagnosticArray, '/diagnostics', received.append, 10)
+    deadline = time.monotonic() + 6.0
+    while len(received) < 2 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert len(received) >= 2, 'no /diagnostics without /clock'
+    assert hand.driver.get_clock().now().nanoseconds == 0      # no /clock: time stands
+
+
+def test_with_sim_time_on_both_the_state_and_the_truth_share_one_clock(hand_factory) -> None:
+    from ted_array_msgs.msg import SimTruth
+    hand = hand_factory(driver={'use_sim_time': True}, sim={'use_sim_time': True})
+    truths: list[SimTruth] = []
+    hand.probe.create_subscription(SimTruth, 'truth', truths.append, 100)
+    hand.wait_for(lambda s: s.cycle > 60, 20.0)
+
+    def stamp(m) -> float:
+        return m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+
+    # The sim stamps its truth with its simulated time exactly.
+    assert truths and all(abs(stamp(t) - t.sim_time_s) < 1e-6 for t in truths[-20:])
+    # The driver's cycles are stamped in simulated time too: 20 ms of it apart, within the
+    # truth's time span.
+    stamps = np.array([stamp(s) for s in hand.states[-40:]])
+    steps = np.diff(stamps)
+    assert np.median(steps) == pytest.approx(0.02, abs=0.003)
+    assert 0.0 < stamps[-1] <= hand.sim.sim.time_s
