@@ -97,6 +97,15 @@ class Proc:
             self.popen.wait()
 
 
+def wait_future(future, timeout_s: float = 20.0):
+    """Wait (polling; another thread spins) until ``future`` is done; return its result."""
+    deadline = time.monotonic() + timeout_s
+    while not future.done():
+        assert time.monotonic() < deadline, 'future not done in time'
+        time.sleep(0.01)
+    return future.result()
+
+
 def wait_for(predicate: Callable[[], bool], timeout_s: float, poll_s: float = 0.05) -> bool:
     """Poll ``predicate`` until it is true or ``timeout_s`` passes; return its last value."""
     deadline = time.monotonic() + timeout_s

@@ -68,6 +68,18 @@ class Persistence:
         return now_s - self._since_s >= self.after_s
 
 
+def running_core(host: ActionHost, handle: ServerGoalHandle,
+                 result: SetTendons.Result | RunExcitation.Result
+                 ) -> tuple[ArrayDriver, DriverConfig] | None:
+    """Return the host's core and configuration, or abort the goal if it is not active."""
+    core, config = host.core, host.config
+    if core is None or config is None or not host.is_active:
+        handle.abort()
+        result.success, result.message = False, 'the driver is not active'
+        return None
+    return core, config
+
+
 class SetTendonsServer:
     """``set_tendons``: move tendons to hot-segment counts; one goal owns each axis."""
 
@@ -112,11 +124,10 @@ class SetTendonsServer:
         counts = list(bytes(goal.hot_segments))
         started = time.monotonic()
         result = SetTendons.Result()
-        core, config = host.core, host.config
-        if core is None or config is None or not host.is_active:
-            handle.abort()
-            result.success, result.message = False, 'the driver is not active'
+        running = running_core(host, handle, result)
+        if running is None:
             return result
+        core, config = running
         timeout = goal.timeout_s or config.action_timeout_s
         for a in axes:
             previous = self._owner.get(a)
@@ -218,11 +229,10 @@ class ExcitationServer:
     async def _execute(self, handle: ServerGoalHandle) -> RunExcitation.Result:
         host = self._host
         result = RunExcitation.Result()
-        core, config = host.core, host.config
-        if core is None or config is None or not host.is_active:
-            handle.abort()
-            result.success, result.message = False, 'the driver is not active'
+        running = running_core(host, handle, result)
+        if running is None:
             return result
+        core, config = running
         program = ExcitationProgram(host.shape, config.estimation_rate_hz,
                                     self.params_of(handle.request),
                                     seed=int(handle.request.seed))

@@ -24,6 +24,7 @@ from rclpy.action import ActionClient
 from rclpy.context import Context
 from rclpy.parameter import Parameter
 from std_srvs.srv import SetBool
+from support import wait_future
 from ted_array_msgs.action import SetTendons
 from ted_array_msgs.msg import ArrayState, TendonGoals
 
@@ -31,14 +32,6 @@ from ted_array_driver.core.protocol import BOARD_CONTROL_ID, HEARTBEAT_ID, REPOR
 from ted_array_driver.io.can_link import open_bus
 from ted_array_driver.ros.driver_node import DriverNode
 from ted_array_driver.ros.run import StartupError
-
-
-def wait_future(future, timeout_s: float = 20.0):
-    deadline = time.monotonic() + timeout_s
-    while not future.done():
-        assert time.monotonic() < deadline, 'future not done in time'
-        time.sleep(0.01)
-    return future.result()
 
 
 def wait_until(predicate: Callable[[], bool], timeout_s: float = 5.0, what: str = '') -> None:
