@@ -150,6 +150,8 @@ class DriverNode(LifecycleNode):
         if values['autostart']:
             for transition in (self.trigger_configure, self.trigger_activate):
                 if transition() != TransitionCallbackReturn.SUCCESS:
+                    self._teardown()
+                    self.destroy_node()
                     raise StartupError(f'autostart failed: {self.transition_error}')
 
     @property
@@ -561,6 +563,19 @@ class DriverNode(LifecycleNode):
             except Exception as exc:  # noqa: BLE001 - already finalized, or the context went
                 self.get_logger().debug(f'shutdown transition: {exc}')
         self._teardown()
+
+    def destroy_node(self) -> None:
+        """Destroy the node, its action servers and its lifecycle state machine.
+
+        rclpy's destroy_node leaves those three, which hold the rcl node, to the garbage
+        collector. rcl keys the /rosout publisher by logger name, so collecting them later
+        would unregister the publisher of a node of the same name created meanwhile (the
+        driver restarted in the same process): its log would no longer reach /rosout.
+        """
+        self.set_tendons.server.destroy()
+        self.excitation.server.destroy()
+        super().destroy_node()
+        self._state_machine.destroy_when_not_in_use()
 
 
 def main(args: list[str] | None = None) -> None:

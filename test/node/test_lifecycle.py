@@ -9,6 +9,7 @@ on the bus that sees every host frame.
 
 from __future__ import annotations
 
+import gc
 import threading
 import time
 import uuid
@@ -22,7 +23,10 @@ from lifecycle_msgs.srv import ChangeState, GetState
 from rcl_interfaces.msg import Log
 from rclpy.action import ActionClient
 from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile
 from std_srvs.srv import SetBool
 from support import wait_future
 from ted_array_msgs.action import SetTendons
@@ -79,7 +83,11 @@ class Managed:
         self.enable = probe.create_client(SetBool, 'enable')
         self.goals = probe.create_publisher(TendonGoals, 'tendon_goals', 10)
         self.log: list[Log] = []
-        probe.create_subscription(Log, '/rosout', self.log.append, 100)
+        # Transient local, as rcl's /rosout writer is: a line logged before discovery matched
+        # this reader to the driver's writer (the first configure runs right away) still
+        # arrives, from the writer's history.
+        probe.create_subscription(Log, '/rosout', self.log.append, QoSProfile(
+            depth=1000, durability=DurabilityPolicy.TRANSIENT_LOCAL))
         assert self.change.wait_for_service(timeout_sec=10.0)
         assert self.get.wait_for_service(timeout_sec=10.0)
         self.bus = HostFrames(hand.channel)
@@ -315,4 +323,42 @@ def test_goals_are_refused_while_inactive_and_end_when_the_driver_is_deactivated
     response = wait_future(handle.get_result_async(), 5.0)
     assert not response.result.success
     assert 'deactivated' in response.result.message
-    assert np.all(np.asarray(m.hand.states[-1].duty) == 0.0)
+    # States of cycles closed before the deactivation may still be on their way: judge a
+    # later one.
+    cycle = m.hand.states[-1].cycle
+    state = m.hand.wait_for(lambda s: s.cycle > cycle + 10, 5.0)
+    assert np.all(np.asarray(state.duty) == 0.0)
+    assert m.boards_disabled()
+
+
+def test_a_driver_collected_after_its_successor_leaves_the_successors_log_on_rosout(
+        context: Context) -> None:
+    # rcl keys /rosout publishers by logger name: a destroyed driver that the garbage
+    # collector finalizes later must not take its successor's publisher with it.
+    gc.disable()
+    try:
+        old = DriverNode(context=context, parameter_overrides=[
+            Parameter('autostart', value=False)])
+        old.destroy_node()
+        new = DriverNode(context=context, parameter_overrides=[
+            Parameter('autostart', value=False)])
+        del old
+        gc.collect()
+    finally:
+        gc.enable()
+    probe = Node('probe', context=context)
+    log: list[str] = []
+    probe.create_subscription(Log, '/rosout', lambda m: log.append(m.msg), QoSProfile(
+        depth=1000, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(probe)
+    try:
+        new.get_logger().error('still on /rosout')
+        deadline = time.monotonic() + 5.0
+        while 'still on /rosout' not in log and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        assert 'still on /rosout' in log
+    finally:
+        executor.shutdown()
+        new.destroy_node()
+        probe.destroy_node()
