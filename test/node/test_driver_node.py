@@ -200,9 +200,13 @@ def test_with_sim_time_on_both_the_state_and_the_truth_share_one_clock(hand_fact
 
     # The sim stamps its truth with its simulated time exactly.
     assert truths and all(abs(stamp(t) - t.sim_time_s) < 1e-6 for t in truths[-20:])
-    # The driver's cycles are stamped in simulated time too: 20 ms of it apart, within the
-    # truth's time span.
-    stamps = np.array([stamp(s) for s in hand.states[-40:]])
-    steps = np.diff(stamps)
-    assert np.median(steps) == pytest.approx(0.02, abs=0.003)
+    # The driver's cycles are stamped in simulated time too: 20 ms of it per cycle (wall time
+    # at 3x would give 6.7 ms), within the truth's time span. Per cycle number, since a
+    # state may be dropped on its way; over the window, since each stamp still carries the
+    # lag of the last /clock the executor took (a few ms of sim time, either way).
+    states = hand.states[-40:]
+    stamps = np.array([stamp(s) for s in states])
+    cycles = np.array([s.cycle for s in states])
+    per_cycle_s = (stamps[-1] - stamps[0]) / (cycles[-1] - cycles[0])
+    assert per_cycle_s == pytest.approx(0.02, abs=0.003)
     assert 0.0 < stamps[-1] <= hand.sim.sim.time_s
