@@ -47,6 +47,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ted_array_driver.core.geometry import DEFAULT_SHAPE, ArrayShape
+from ted_array_driver.core.readonly import ReadOnly
 from ted_array_sim.physics.params import (
     PlantParams,
     SegmentParams,
@@ -500,25 +501,11 @@ class Plant:
 
     # -- state ----------------------------------------------------------------------------
 
-    @property
-    def params(self) -> PlantParams:
-        """The nominal parameters."""
-        return self._params
-
-    @property
-    def shape(self) -> ArrayShape:
-        """The array shape."""
-        return self._shape
-
-    @property
-    def segment_params(self) -> SegmentParams:
-        """The per-segment parameters after the spread, read-only arrays (axes, segs)."""
-        return self._seg
-
-    @property
-    def time_s(self) -> float:
-        """Simulated time since construction, s."""
-        return self._time_s
+    params = ReadOnly[PlantParams]('_params', 'The nominal parameters.')
+    shape = ReadOnly[ArrayShape]('_shape', 'The array shape.')
+    segment_params = ReadOnly[SegmentParams](
+        '_seg', 'The per-segment parameters after the spread, read-only arrays (axes, segs).')
+    time_s = ReadOnly[float]('_time_s', 'Simulated time since construction, s.')
 
     def _segment_array(self, flat: FloatArray) -> FloatArray:
         return np.array(flat.reshape(self._shape.shape), dtype=np.float64)
@@ -553,20 +540,10 @@ class Plant:
         """Austenite fraction xi of each wire segment, 0..1 (axes, segs)."""
         return self._segment_array(self._xi)
 
-    @property
-    def heat_exchanger_c(self) -> float:
-        """True temperature of the brass plate (the thermocouple's point), degC."""
-        return self._plate_c
-
-    @property
-    def water_c(self) -> float:
-        """Coolant temperature, degC."""
-        return self._water_c
-
-    @property
-    def ambient_c(self) -> float:
-        """Room temperature above the foam, degC."""
-        return self._ambient_c
+    heat_exchanger_c = ReadOnly[float](
+        '_plate_c', "True temperature of the brass plate (the thermocouple's point), degC.")
+    water_c = ReadOnly[float]('_water_c', 'Coolant temperature, degC.')
+    ambient_c = ReadOnly[float]('_ambient_c', 'Room temperature above the foam, degC.')
 
     @property
     def displacement_m(self) -> FloatArray:
@@ -574,23 +551,14 @@ class Plant:
         xi = self._xi.reshape(self._shape.shape)
         return np.asarray(self._stroke_m * xi.sum(axis=1), dtype=np.float64)
 
-    @property
-    def electrical_energy_j(self) -> float:
-        """Electrical energy delivered to the TED terminals since the start, J.
-
-        The bridge and sense resistance's own dissipation is the board's, not counted.
-        """
-        return self._electrical_j
-
-    @property
-    def heat_to_water_j(self) -> float:
-        """Heat carried away by the coolant since the start, J."""
-        return self._to_water_j
-
-    @property
-    def heat_to_ambient_j(self) -> float:
-        """Heat lost through the foam to the room since the start, J (negative: gained)."""
-        return self._to_ambient_j
+    electrical_energy_j = ReadOnly[float](
+        '_electrical_j', 'Electrical energy delivered to the TED terminals since the start, J '
+        "(the bridge and sense resistance's own dissipation is the board's, not counted).")
+    heat_to_water_j = ReadOnly[float](
+        '_to_water_j', 'Heat carried away by the coolant since the start, J.')
+    heat_to_ambient_j = ReadOnly[float](
+        '_to_ambient_j', 'Heat lost through the foam to the room since the start, J '
+        '(negative: gained).')
 
     def stored_energy_j(self) -> float:
         """Return the sensible and latent heat stored relative to the start, J."""

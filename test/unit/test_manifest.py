@@ -19,19 +19,15 @@ from pathlib import Path
 import pytest
 from support import REPO, setup_kwargs
 
+#: ROS packages from the ROS wheels: the rosdep key is the package's name, the pip
+#: distribution ros-<name> with dashes.
+ROS_PACKAGES = ('rclpy', 'ament_index_python', 'builtin_interfaces', 'diagnostic_msgs',
+                'lifecycle_msgs', 'rcl_interfaces', 'rosgraph_msgs', 'sensor_msgs', 'std_msgs',
+                'std_srvs')
 #: module -> (rosdep key or None, pip distribution or None). None key: no rosdep key exists
 #: (package.xml and the README give the pip line); None distribution: built here.
 RUNTIME: dict[str, tuple[str | None, str | None]] = {
-    'rclpy': ('rclpy', 'ros-rclpy'),
-    'ament_index_python': ('ament_index_python', 'ros-ament-index-python'),
-    'builtin_interfaces': ('builtin_interfaces', 'ros-builtin-interfaces'),
-    'diagnostic_msgs': ('diagnostic_msgs', 'ros-diagnostic-msgs'),
-    'lifecycle_msgs': ('lifecycle_msgs', 'ros-lifecycle-msgs'),
-    'rcl_interfaces': ('rcl_interfaces', 'ros-rcl-interfaces'),
-    'rosgraph_msgs': ('rosgraph_msgs', 'ros-rosgraph-msgs'),
-    'sensor_msgs': ('sensor_msgs', 'ros-sensor-msgs'),
-    'std_msgs': ('std_msgs', 'ros-std-msgs'),
-    'std_srvs': ('std_srvs', 'ros-std-srvs'),
+    **{name: (name, 'ros-' + name.replace('_', '-')) for name in ROS_PACKAGES},
     'ted_array_msgs': ('ted_array_msgs', None),
     'numpy': ('python3-numpy', 'numpy'),
     'can': ('python3-can', 'python-can'),

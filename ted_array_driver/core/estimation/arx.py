@@ -43,6 +43,7 @@ from ted_array_driver.core.estimation.status import HELD as _HELD
 from ted_array_driver.core.estimation.status import INVALID as _INVALID
 from ted_array_driver.core.estimation.status import OK as _OK
 from ted_array_driver.core.geometry import DEFAULT_SHAPE, ArrayShape
+from ted_array_driver.core.readonly import ReadOnly
 
 
 class EstimatorState(NamedTuple):
@@ -162,15 +163,9 @@ class DynamicEstimator:
             views.append(view)
         self._output = EstimatorOutput(*views)
 
-    @property
-    def params(self) -> EstimatorParams:
-        """The model in use."""
-        return self._params
-
-    @property
-    def output(self) -> EstimatorOutput:
-        """Views of the latest estimate, status and hold ages."""
-        return self._output
+    params = ReadOnly[EstimatorParams]('_params', 'The model in use.')
+    output = ReadOnly[EstimatorOutput](
+        '_output', 'Views of the latest estimate, status and hold ages.')
 
     def state(self) -> EstimatorState:
         """Return a copy of the state, for inspection or :meth:`set_state`."""

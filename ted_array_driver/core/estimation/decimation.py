@@ -15,6 +15,7 @@ import numpy.typing as npt
 
 from ted_array_driver.core.arrays import BoolArray, CountArray, FloatArray
 from ted_array_driver.core.geometry import DEFAULT_SHAPE, ArrayShape
+from ted_array_driver.core.readonly import ReadOnly
 
 
 @dataclass(frozen=True, eq=False)
@@ -134,20 +135,9 @@ class Decimator:
         self._count = np.zeros(shape.shape, dtype=np.int64)
         self._pending = 0
 
-    @property
-    def factor(self) -> int:
-        """Reports per window."""
-        return self._factor
-
-    @property
-    def min_valid(self) -> int:
-        """Usable reports a window needs to be valid."""
-        return self._min_valid
-
-    @property
-    def pending(self) -> int:
-        """Reports accumulated in the current window."""
-        return self._pending
+    factor = ReadOnly[int]('_factor', 'Reports per window.')
+    min_valid = ReadOnly[int]('_min_valid', 'Usable reports a window needs to be valid.')
+    pending = ReadOnly[int]('_pending', 'Reports accumulated in the current window.')
 
     def reset(self) -> None:
         """Drop the partial window."""
