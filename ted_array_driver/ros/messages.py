@@ -38,6 +38,13 @@ def duration_of(seconds: float) -> Duration:
     return Duration(sec=int(seconds), nanosec=int((seconds % 1) * 1e9))
 
 
+#: ArrayState's arrays that carry the CycleState array of the same name, as float32 and as
+#: uint8 (goal_hot_segments, from CycleState.goal, is set by name).
+_STATE_FLOAT32 = ('temperature_c', 'static_temperature_c', 'setpoint_c', 'seebeck_v',
+                  'current_a', 'duty')
+_STATE_UINT8 = ('phase', 'segment_fault', 'hot_segments', 'board_status')
+
+
 class CycleMessages(NamedTuple):
     """The messages one control cycle publishes."""
 
@@ -58,17 +65,11 @@ def cycle_messages(s: CycleState, shape: ArrayShape, stamp: Time,
     msg.enabled = s.enabled
     msg.feedback = s.feedback
     msg.heat_exchanger_c = float(s.heat_exchanger_c)
-    msg.temperature_c = f32(s.temperature_c)
-    msg.static_temperature_c = f32(s.static_temperature_c)
-    msg.setpoint_c = f32(s.setpoint_c)
-    msg.seebeck_v = f32(s.seebeck_v)
-    msg.current_a = f32(s.current_a)
-    msg.duty = f32(s.duty)
-    msg.phase = u8(s.phase)
-    msg.segment_fault = u8(s.segment_fault)
+    for name in _STATE_FLOAT32:
+        setattr(msg, name, f32(getattr(s, name)))
+    for name in _STATE_UINT8:
+        setattr(msg, name, u8(getattr(s, name)))
     msg.goal_hot_segments = u8(s.goal)
-    msg.hot_segments = u8(s.hot_segments)
-    msg.board_status = u8(s.board_status)
 
     temperature = SegmentTemperatures()
     temperature.header = msg.header
