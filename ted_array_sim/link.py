@@ -18,6 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 from can import Message
 
+from ted_array_driver.core.checks import require_range
+
 
 @dataclass(frozen=True)
 class LinkFaults:
@@ -37,11 +39,9 @@ class LinkFaults:
     latency_s: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ('drop', 'duplicate', 'reorder', 'corrupt'):
-            if not 0.0 <= getattr(self, name) <= 1.0:
-                raise ValueError(f'{name} must be a probability in 0..1')
-        if self.reorder_s < 0.0 or self.latency_s < 0.0:
-            raise ValueError('delays must be >= 0')
+        require_range(self, ('drop', 'duplicate', 'reorder', 'corrupt'), 0.0, 1.0,
+                      error=ValueError)
+        require_range(self, ('reorder_s', 'latency_s'), 0.0, error=ValueError)
 
     @property
     def active(self) -> bool:

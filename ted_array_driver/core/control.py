@@ -13,13 +13,12 @@ All arrays have the array shape (axes, segments_per_axis).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from ted_array_driver.core.arrays import BoolArray, FloatArray
-from ted_array_driver.core.errors import ConfigError
+from ted_array_driver.core.checks import require_range
 from ted_array_driver.core.protocol.spec import BOARD_MAX_DUTY
 
 
@@ -39,14 +38,8 @@ class ControlParams:
     cool_duty_limit: float = 0.85
 
     def __post_init__(self) -> None:
-        for name in ('kp_per_c', 'ki_per_c_s', 'heat_duty_limit', 'cool_duty_limit'):
-            value = getattr(self, name)
-            if not math.isfinite(value) or value < 0.0:
-                raise ConfigError(f'{name} must be finite and >= 0, got {value}')
-        for name in ('heat_duty_limit', 'cool_duty_limit'):
-            if getattr(self, name) > BOARD_MAX_DUTY:
-                raise ConfigError(
-                    f"{name} must be at most {BOARD_MAX_DUTY} (the boards' maximum duty)")
+        require_range(self, ('kp_per_c', 'ki_per_c_s'), 0.0)
+        require_range(self, ('heat_duty_limit', 'cool_duty_limit'), 0.0, BOARD_MAX_DUTY)
 
 
 class TemperatureController:

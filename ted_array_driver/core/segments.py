@@ -18,7 +18,6 @@ Arrays have the array shape (axes, segments_per_axis); per-axis arrays shape (ax
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from enum import Enum, IntEnum
 
@@ -26,6 +25,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ted_array_driver.core.arrays import BoolArray, FloatArray
+from ted_array_driver.core.checks import require_range
 from ted_array_driver.core.errors import ConfigError
 
 IntArray = npt.NDArray[np.int64]
@@ -83,16 +83,11 @@ class SegmentParams:
     strategy: Strategy = Strategy.STANDBY
 
     def __post_init__(self) -> None:
-        values = (self.mf_c, self.ms_c, self.as_c, self.af_c, self.margin_c,
-                  self.hot_setpoint_c, self.cold_setpoint_c, self.standby_margin_c,
-                  self.dwell_s)
-        if not all(math.isfinite(v) for v in values):
-            raise ConfigError('segment temperatures must be finite')
+        require_range(self, ('mf_c', 'ms_c', 'as_c', 'af_c', 'hot_setpoint_c', 'cold_setpoint_c'))
+        require_range(self, ('margin_c', 'standby_margin_c', 'dwell_s'), 0.0)
         if not self.mf_c < self.ms_c < self.as_c < self.af_c:
             raise ConfigError('transformation temperatures must satisfy Mf < Ms < As < Af, got '
                               f'{self.mf_c}, {self.ms_c}, {self.as_c}, {self.af_c}')
-        if self.margin_c < 0.0 or self.standby_margin_c < 0.0 or self.dwell_s < 0.0:
-            raise ConfigError('margins and the dwell time must be >= 0')
         if self.cold_setpoint_c >= self.hot_setpoint_c:
             raise ConfigError(f'cold setpoint {self.cold_setpoint_c} degC must be below the hot '
                               f'setpoint {self.hot_setpoint_c} degC')

@@ -52,6 +52,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 import numpy.typing as npt
 
+from ted_array_driver.core.checks import require_positive, require_range
 from ted_array_driver.core.errors import ConfigError
 from ted_array_driver.core.geometry import DEFAULT_SHAPE, ArrayShape
 
@@ -148,30 +149,18 @@ class PlantParams:
     transformation_spread_c: float = 2.0
 
     def __post_init__(self) -> None:
-        for field in fields(self):
-            value = getattr(self, field.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ConfigError(f'PlantParams.{field.name} must be a number, got {value!r}')
-            if not math.isfinite(value):
-                raise ConfigError(f'PlantParams.{field.name} must be finite, got {value!r}')
+        label = 'PlantParams.'
+        names = [field.name for field in fields(self)]
+        require_range(self, names, label=label)
         nonnegative = ('contact_conductance_w_per_k', 'foam_conductance_w_per_k',
                        'latent_heat_j_per_kg', 'recoverable_strain', 'bridge_resistance_ohm',
                        'wire_conductivity_martensite_w_per_m_k',
                        'wire_conductivity_austenite_w_per_m_k', 'transformation_spread_c',
                        'supply_v')
         signed = ('mf_c', 'ms_c', 'as_c', 'af_c', 'water_temp_c', 'ambient_temp_c')
-        for field in fields(self):
-            value = getattr(self, field.name)
-            if field.name in signed:
-                continue
-            if field.name in nonnegative:
-                if value < 0.0:
-                    raise ConfigError(f'PlantParams.{field.name} must be >= 0, got {value}')
-            elif value <= 0.0:
-                raise ConfigError(f'PlantParams.{field.name} must be > 0, got {value}')
-        if self.ted_fill_factor > 1.0:
-            raise ConfigError(f'PlantParams.ted_fill_factor must be <= 1, '
-                              f'got {self.ted_fill_factor}')
+        require_range(self, nonnegative, 0.0, label=label)
+        require_positive(self, [n for n in names if n not in nonnegative + signed], label=label)
+        require_range(self, ('ted_fill_factor',), high=1.0, label=label)
         if not isinstance(self.ted_nodes, int) or self.ted_nodes < 5:
             raise ConfigError(f'PlantParams.ted_nodes must be an integer >= 5, '
                               f'got {self.ted_nodes!r}')

@@ -7,7 +7,6 @@ the samples at which the reference temperature, V_S, P, Q and T_C have stayed st
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -15,6 +14,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ted_array_driver.core.arrays import BoolArray, CountArray, FloatArray
+from ted_array_driver.core.checks import require_positive
 from ted_array_driver.core.errors import CalibrationError
 from ted_array_driver.core.identification.recording import Recording
 
@@ -50,9 +50,8 @@ class SteadyStateCriteria:
     max_unusable_fraction: float = 0.1
 
     def __post_init__(self) -> None:
-        for name, value in vars(self).items():
-            if not (math.isfinite(value) and value > 0.0):
-                raise CalibrationError(f'steady-state criterion {name} must be > 0, got {value}')
+        require_positive(self, vars(self), error=CalibrationError,
+                         label='steady-state criterion ')
 
     def window_samples(self, rate_hz: float) -> int:
         """Return the window length in samples at ``rate_hz`` (at least 2)."""
