@@ -47,12 +47,17 @@ Where the nominal values come from (seed, sec. 2-4, and the data sheets it cites
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 
-from ted_array_driver.core.checks import require_positive, require_range
+from ted_array_driver.core.checks import (
+    bounded,
+    nonnegative,
+    positive,
+    require_declared_bounds,
+)
 from ted_array_driver.core.errors import ConfigError
 from ted_array_driver.core.geometry import DEFAULT_SHAPE, ArrayShape
 
@@ -109,58 +114,51 @@ class PlantParams:
 
     transformation_spread_c: bound of the per-segment shift of each transformation
         temperature at a spread of REFERENCE_SPREAD (scaled linearly with the spread).
+
+    Each field declares its bounds with its default (``positive``, ``nonnegative``,
+    ``bounded``: core/checks.py); the temperatures may have any finite value, ted_nodes is
+    an integer >= 5, and Mf < Ms < As < Af.
     """
 
-    ted_density_kg_per_m3: float = 7180.0
-    ted_specific_heat_j_per_kg_k: float = 179.0
-    ted_conductivity_w_per_m_k: float = 1.67
-    ted_thickness_m: float = 1.2e-3
-    ted_width_m: float = 5.0e-3
-    ted_length_m: float = 30.0e-3
-    ted_fill_factor: float = 0.35
+    ted_density_kg_per_m3: float = positive(7180.0)
+    ted_specific_heat_j_per_kg_k: float = positive(179.0)
+    ted_conductivity_w_per_m_k: float = positive(1.67)
+    ted_thickness_m: float = positive(1.2e-3)
+    ted_width_m: float = positive(5.0e-3)
+    ted_length_m: float = positive(30.0e-3)
+    ted_fill_factor: float = bounded(0.35, 0.0, 1.0, low_open=True)
     ted_nodes: int = 7
-    seebeck_v_per_k: float = 0.0102
-    ted_resistance_ohm: float = 0.68
-    interface_resistance_k_per_w: float = 9.0
+    seebeck_v_per_k: float = positive(0.0102)
+    ted_resistance_ohm: float = positive(0.68)
+    interface_resistance_k_per_w: float = positive(9.0)
 
-    supply_v: float = 2.2
-    bridge_resistance_ohm: float = 0.1
+    supply_v: float = nonnegative(2.2)
+    bridge_resistance_ohm: float = nonnegative(0.1)
 
-    wire_diameter_m: float = 0.25e-3
-    wire_density_kg_per_m3: float = 6450.0
-    wire_specific_heat_j_per_kg_k: float = 837.0
-    wire_conductivity_martensite_w_per_m_k: float = 8.6
-    wire_conductivity_austenite_w_per_m_k: float = 18.0
-    gap_m: float = 3.0e-3
-    contact_conductance_w_per_k: float = 0.3
-    foam_conductance_w_per_k: float = 0.002
-    latent_heat_j_per_kg: float = 24.0e3
+    wire_diameter_m: float = positive(0.25e-3)
+    wire_density_kg_per_m3: float = positive(6450.0)
+    wire_specific_heat_j_per_kg_k: float = positive(837.0)
+    wire_conductivity_martensite_w_per_m_k: float = nonnegative(8.6)
+    wire_conductivity_austenite_w_per_m_k: float = nonnegative(18.0)
+    gap_m: float = positive(3.0e-3)
+    contact_conductance_w_per_k: float = nonnegative(0.3)
+    foam_conductance_w_per_k: float = nonnegative(0.002)
+    latent_heat_j_per_kg: float = nonnegative(24.0e3)
     mf_c: float = 42.0
     ms_c: float = 52.0
     as_c: float = 68.0
     af_c: float = 78.0
-    recoverable_strain: float = 0.04
+    recoverable_strain: float = nonnegative(0.04)
 
-    plate_capacity_j_per_k: float = 800.0
-    plate_to_water_k_per_w: float = 0.03
+    plate_capacity_j_per_k: float = positive(800.0)
+    plate_to_water_k_per_w: float = positive(0.03)
     water_temp_c: float = 21.0
     ambient_temp_c: float = 25.0
 
-    transformation_spread_c: float = 2.0
+    transformation_spread_c: float = nonnegative(2.0)
 
     def __post_init__(self) -> None:
-        label = 'PlantParams.'
-        names = [field.name for field in fields(self)]
-        require_range(self, names, label=label)
-        nonnegative = ('contact_conductance_w_per_k', 'foam_conductance_w_per_k',
-                       'latent_heat_j_per_kg', 'recoverable_strain', 'bridge_resistance_ohm',
-                       'wire_conductivity_martensite_w_per_m_k',
-                       'wire_conductivity_austenite_w_per_m_k', 'transformation_spread_c',
-                       'supply_v')
-        signed = ('mf_c', 'ms_c', 'as_c', 'af_c', 'water_temp_c', 'ambient_temp_c')
-        require_range(self, nonnegative, 0.0, label=label)
-        require_positive(self, [n for n in names if n not in nonnegative + signed], label=label)
-        require_range(self, ('ted_fill_factor',), high=1.0, label=label)
+        require_declared_bounds(self, label='PlantParams.')
         if not isinstance(self.ted_nodes, int) or self.ted_nodes < 5:
             raise ConfigError(f'PlantParams.ted_nodes must be an integer >= 5, '
                               f'got {self.ted_nodes!r}')

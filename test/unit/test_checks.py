@@ -44,7 +44,8 @@ def test_positive_excludes_zero_and_the_caller_chooses_the_error_and_label() -> 
 
 
 @pytest.mark.parametrize('make, error, match', [
-    (lambda: PlantParams(ted_fill_factor=1.2), ConfigError, 'ted_fill_factor must be <= 1'),
+    (lambda: PlantParams(ted_fill_factor=1.2), ConfigError,
+     'ted_fill_factor must be > 0 and <= 1'),
     (lambda: PlantParams(supply_v=-1.0), ConfigError, 'supply_v must be >= 0'),
     (lambda: PlantParams(gap_m=0.0), ConfigError, 'gap_m must be > 0'),
     (lambda: PlantParams(water_temp_c=math.nan), ConfigError, 'water_temp_c must be a finite'),
