@@ -18,6 +18,9 @@ import setuptools
 from ament_index_python.packages import get_package_prefix
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
+#: How long a new node's services and actions may take to show in the graph: a wait, not a
+#: measured time (one run in a fresh-clone `make test` took longer than 5 s).
+DISCOVERY_S = 30.0
 
 
 def setup_kwargs() -> dict[str, Any]:

@@ -169,6 +169,22 @@ class SegmentPlanner:
             raise ValueError(f'hot segment count out of range 0..{self.shape[1]}')
         self.goal[axis_idx] = counts
 
+    def hold(self, axes: npt.ArrayLike) -> IntArray:
+        """Make the given axes keep the segments that are hot now; return their counts.
+
+        The goal of each axis becomes its number of hot segments and exactly those stay
+        assigned hot: segments in transit go back (a heating one cools, a cooling one is
+        re-heated), so the count does not change. Used when an action goal ends unfinished.
+        """
+        axis_idx = np.asarray(axes, dtype=np.int64)
+        if axis_idx.ndim != 1 or np.any((axis_idx < 0) | (axis_idx >= self.shape[0])):
+            raise ValueError(f'axes must be a 1-D array within 0..{self.shape[0] - 1}')
+        hot = self._state[axis_idx] == _HOT
+        self._want_hot[axis_idx] = hot
+        counts: IntArray = np.count_nonzero(hot, axis=1).astype(np.int64)
+        self.goal[axis_idx] = counts
+        return counts
+
     def update(self, temp_c: FloatArray, healthy: BoolArray, dt_s: float = 0.0) -> Plan:
         """Advance phases from the estimates and re-plan assignments and setpoints.
 

@@ -15,6 +15,7 @@ import time
 from typing import Protocol
 
 import numpy as np
+import numpy.typing as npt
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.action.server import ServerGoalHandle
 from rclpy.impl.rcutils_logger import RcutilsLogger
@@ -34,6 +35,8 @@ from ted_array_driver.ros.messages import duration_of
 #: this long, s: one lost report makes a board stale for a cycle, and a hand controller
 #: wants its goal kept through that.
 ABORT_AFTER_S = 0.5
+#: set_tendons feedback goes out when the counts change, at most this often (10 Hz), s.
+FEEDBACK_MIN_INTERVAL_S = 0.1
 
 
 class ActionHost(Protocol):
@@ -81,11 +84,22 @@ def running_core(host: ActionHost, handle: ServerGoalHandle,
 
 
 class SetTendonsServer:
-    """``set_tendons``: move tendons to hot-segment counts; one goal owns each axis."""
+    """``set_tendons``: move tendons to hot-segment counts; one goal owns each axis.
+
+    A goal that ends for any reason but success (timeout, a lasting fault, outputs disabled,
+    deactivation, cancel, preemption by a newer goal or a ``tendon_goals`` message) leaves
+    the tendons it still owns at the hot segments they have then
+    (:meth:`SegmentPlanner.hold`), and its result gives those counts: nothing moves later
+    because of an ended goal. Axes taken over by the newer goal or message follow that.
+    Ownership changes under the host's lock, together with the goals, so that an ending goal
+    never holds an axis just taken over.
+    """
 
     def __init__(self, node: Node, host: ActionHost) -> None:
         self._host = host
         self._owner: dict[int, ServerGoalHandle] = {}
+        # Goals preempted by a newer goal or a message, with the reason; guarded by host.lock.
+        self._preempted: dict[int, str] = {}
         self.server = ActionServer(
             node, SetTendons, 'set_tendons', execute_callback=self._execute,
             goal_callback=self._on_goal, cancel_callback=lambda _: CancelResponse.ACCEPT)
@@ -106,6 +120,24 @@ class SetTendonsServer:
         if not math.isfinite(goal.timeout_s) or goal.timeout_s < 0.0:
             raise ValueError(f'timeout_s must be >= 0, got {goal.timeout_s}')
 
+    def preempt(self, axes: npt.ArrayLike, by: str) -> None:
+        """Under the host's lock, with the goals of ``axes`` just set by ``by`` (a message).
+
+        An active goal that owns one of the axes is preempted: it ends at its next cycle
+        with a result saying so, and its other axes hold where they are.
+        """
+        self._take([int(a) for a in np.asarray(axes).ravel()], None, by)
+
+    def _take(self, axes: list[int], handle: ServerGoalHandle | None, by: str) -> None:
+        # Under host.lock: ``handle`` (None: nobody) owns ``axes`` from now on.
+        for a in axes:
+            previous = self._owner.pop(a, None)
+            if previous is not None and previous is not handle:
+                key = id(previous)
+                self._preempted.setdefault(key, f'preempted by {by} on axis {a}')
+            if handle is not None:
+                self._owner[a] = handle
+
     def _on_goal(self, goal: SetTendons.Goal) -> GoalResponse:
         try:
             self.validate(goal)
@@ -116,6 +148,30 @@ class SetTendonsServer:
             self._host.get_logger().warn('set_tendons goal rejected: the driver is not active')
             return GoalResponse.REJECT
         return GoalResponse.ACCEPT
+
+    def _end(self, handle: ServerGoalHandle, axes: list[int], result: SetTendons.Result,
+             elapsed: float, message: str) -> SetTendons.Result:
+        """End ``handle`` unfinished: hold the axes it still owns; the result says where."""
+        host = self._host
+        reached = dict(zip(axes, (int(c) for c in result.hot_segments), strict=False))
+        with host.lock:
+            mine = [a for a in axes if self._owner.get(a) is handle]
+            if mine and host.core is not None:
+                reached.update(zip(mine, host.core.planner.hold(mine).tolist(), strict=True))
+            for a in mine:
+                del self._owner[a]
+            self._preempted.pop(id(handle), None)
+        held = [a for a in mine if a in reached]
+        result.hot_segments = [reached.get(a, 0) for a in axes]
+        result.success = False
+        result.elapsed = duration_of(elapsed)
+        counts = ', '.join(f'axis {a} at {reached[a]}' for a in held)
+        result.message = f'{message}; holding {counts} hot' if held else message
+        if handle.is_cancel_requested:
+            handle.canceled()
+        elif handle.is_active:
+            handle.abort()
+        return result
 
     async def _execute(self, handle: ServerGoalHandle) -> SetTendons.Result:
         host = self._host
@@ -129,41 +185,35 @@ class SetTendonsServer:
             return result
         core, config = running
         timeout = goal.timeout_s or config.action_timeout_s
-        for a in axes:
-            previous = self._owner.get(a)
-            if previous is not None and previous.is_active:
-                previous.abort()     # superseded; its execute loop notices and returns
-            self._owner[a] = handle
         with host.lock:
             core.set_goals(axes, counts)
+            self._take(axes, handle, 'a newer set_tendons goal')
         failing = Persistence()
+        sent: list[int] | None = None      # the counts of the last feedback
+        sent_s = -math.inf
         while True:
             state = await host.next_cycle()
-            if state is None:               # deactivated: the outputs are off
-                handle.abort()
-                result.success, result.message = False, 'the driver was deactivated'
-                return result
-            if any(int(state.goal[a]) != c for a, c in zip(axes, counts, strict=True)):
-                # A cycle computed before the goal was set (or after another client changed
-                # it): not evidence either way.
-                if handle.is_active and time.monotonic() - started < timeout:
-                    continue
             elapsed = time.monotonic() - started
+            if state is None:               # deactivated: the outputs are off
+                return self._end(handle, axes, result, elapsed, 'the driver was deactivated')
             reached_counts = [int(state.hot_segments[a]) for a in axes]
             result.hot_segments = reached_counts
             result.elapsed = duration_of(elapsed)
-            if not handle.is_active:
-                result.success = False
-                result.message = 'superseded by a newer goal on the same axis'
-                return result
+            with host.lock:
+                preempted = self._preempted.get(id(handle))
+            if preempted is not None:
+                return self._end(handle, axes, result, elapsed, preempted)
             if handle.is_cancel_requested:
-                with host.lock:
-                    core.set_goals(axes, reached_counts)   # stay where we are
-                handle.canceled()
-                result.success = False
-                result.message = 'canceled'
-                return result
+                return self._end(handle, axes, result, elapsed, 'canceled')
+            if elapsed > timeout:
+                return self._end(handle, axes, result, elapsed, f'timeout after {elapsed:.1f} s')
+            if any(int(state.goal[a]) != c for a, c in zip(axes, counts, strict=True)):
+                continue     # a cycle computed before the goal was set: not evidence
             if all(state.reached[a] for a in axes):
+                with host.lock:
+                    for a in axes:
+                        if self._owner.get(a) is handle:
+                            del self._owner[a]
                 handle.succeed()
                 result.success = True
                 result.message = f'reached in {elapsed:.2f} s'
@@ -171,20 +221,16 @@ class SetTendonsServer:
             bad = [a for a in axes if not state.reachable[a]
                    or state.board_status[a] in (BoardState.STALE, BoardState.FAULT)]
             if failing.update(bool(bad) or not state.enabled, elapsed):
-                handle.abort()
-                result.success = False
-                result.message = (f'axis {bad[0]} cannot reach its goal: board '
-                                  f'{BoardState(int(state.board_status[bad[0]])).name.lower()}, '
-                                  f'{int(np.count_nonzero(state.segment_fault[bad[0]] == 0))}'
-                                  ' healthy segments' if bad else 'outputs disabled')
-                return result
-            if elapsed > timeout:
-                handle.abort()
-                result.success = False
-                result.message = f'timeout after {elapsed:.1f} s'
-                return result
-            handle.publish_feedback(
-                SetTendons.Feedback(hot_segments=reached_counts, elapsed_s=elapsed))
+                message = (f'axis {bad[0]} cannot reach its goal: board '
+                           f'{BoardState(int(state.board_status[bad[0]])).name.lower()}, '
+                           f'{int(np.count_nonzero(state.segment_fault[bad[0]] == 0))}'
+                           ' healthy segments' if bad else 'outputs disabled')
+                return self._end(handle, axes, result, elapsed, message)
+            # Feedback when the counts change, at most FEEDBACK_MIN_INTERVAL_S apart.
+            if reached_counts != sent and elapsed - sent_s >= FEEDBACK_MIN_INTERVAL_S:
+                sent, sent_s = reached_counts, elapsed
+                handle.publish_feedback(
+                    SetTendons.Feedback(hot_segments=reached_counts, elapsed_s=elapsed))
 
 
 class ExcitationServer:

@@ -456,8 +456,12 @@ class DriverNode(LifecycleNode):
             self.get_logger().warn(f'{topic} rejected: {exc}')
 
     def _on_goals(self, msg: TendonGoals) -> None:
-        self._command('tendon_goals', lambda: goals_of(msg),
-                      lambda core, goals: core.set_goals(*goals))
+        self._command('tendon_goals', lambda: goals_of(msg), self._set_goals)
+
+    def _set_goals(self, core: ArrayDriver, goals: tuple[Any, Any]) -> None:
+        core.set_goals(*goals)
+        # Preempts an action goal on these axes (its result says so).
+        self.set_tendons.preempt(goals[0], 'a tendon_goals message')
 
     def _on_override(self, msg: SegmentTemperatures) -> None:
         self._command('setpoint_override', lambda: segment_values(msg, self.shape),

@@ -12,13 +12,9 @@ from rcl_interfaces.msg import ParameterType
 from rclpy.action import ActionClient
 from rclpy.parameter import Parameter
 from std_srvs.srv import SetBool
-from support import wait_future
+from support import DISCOVERY_S, wait_future
 from ted_array_msgs.action import SetTendons
 from ted_array_msgs.msg import ArrayState, SegmentTemperatures, TendonGoals
-
-#: How long a new node's services and actions may take to show in the graph: a wait, not a
-#: measured time (one run in a fresh-clone `make test` took longer than 5 s).
-DISCOVERY_S = 30.0
 
 
 def test_the_driver_publishes_every_cycle_with_every_board_ok(hand) -> None:

@@ -164,3 +164,20 @@ def test_goals_out_of_range_are_refused() -> None:
         with pytest.raises(ValueError):
             pl.set_goals(axes, counts)
     assert (pl.goal == 0).all()
+
+
+def test_hold_keeps_exactly_the_hot_segments_and_sends_those_in_transit_back() -> None:
+    pl = planner()
+    temp = np.full(SHAPE, 30.0)
+    temp[0, [1, 3]] = 90.0                      # hot already
+    pl.set_goals([0, 1], [5, 1])
+    pl.update(temp, ALL)
+    # Three more are heating, hotter than the two idle hot ones would be at standby.
+    temp[0, [1, 3]] = P.standby_hot_c
+    assert list(pl.hold([0])) == [2]
+    plan = pl.update(temp, ALL)
+    assert sorted(np.flatnonzero(plan.want_hot[0])) == [1, 3]
+    assert plan.hot_segments[0] == 2 and pl.goal[0] == 2
+    assert pl.goal[1] == 1                      # an axis not held keeps its goal
+    with pytest.raises(ValueError):
+        pl.hold([2])
