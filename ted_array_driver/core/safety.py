@@ -10,7 +10,9 @@ duty that leaves the driver satisfies, per segment:
 * zero where the segment is invalid (no valid estimate, channel fault), its board is stale or
   faulted, or outputs are disabled;
 * heating at most ``heat_duty_limit``, cooling at most ``cool_duty_limit``, both at most the
-  boards' maximum; never NaN.
+  boards' maximum; never NaN;
+* zero or at least MIN_DRIVEN_DUTY in magnitude: a shorter pulse gives the board no current
+  sample (docs/protocol.md), so its Joule heat could not be measured.
 
 Arrays have the array shape (axes, segments_per_axis); per-axis arrays shape (axes,).
 """
@@ -25,11 +27,17 @@ import numpy.typing as npt
 
 from ted_array_driver.core.arrays import BoolArray, FloatArray
 from ted_array_driver.core.errors import ConfigError
-from ted_array_driver.core.protocol import BOARD_MAX_DUTY
+from ted_array_driver.core.geometry import SAMPLE_RATE_HZ
+from ted_array_driver.core.protocol import BOARD_MAX_DUTY, DUTY_PER_RAW, MIN_CURRENT_PULSE_S
 
 #: Estimates outside this range are physically implausible for this array (degC): they mean
 #: a broken channel or a wrong calibration, and the segment is turned off.
 PLAUSIBLE_RANGE_C = (-30.0, 160.0)
+#: The smallest nonzero duty magnitude sent: the shortest duty step of the protocol whose
+#: pulse the boards can sample (MIN_CURRENT_PULSE_S at 200 Hz: 2/127, a 79 us pulse; 1/127
+#: would be 39 us). Smaller requests become 0 or this, whichever is nearer.
+MIN_DRIVEN_DUTY = DUTY_PER_RAW * math.ceil(
+    MIN_CURRENT_PULSE_S * SAMPLE_RATE_HZ / DUTY_PER_RAW - 1e-9)
 
 
 @dataclass(frozen=True)
@@ -93,4 +101,17 @@ def limit_duty(duty: FloatArray, temps_c: tuple[FloatArray, ...], usable: BoolAr
     out[too_cold & (out < 0.0)] = 0.0
     out[~usable] = 0.0
     out[~np.asarray(axis_ok, dtype=bool)] = 0.0
+    _no_unmeasurable_pulses(out, limits)
     return out, refused_heat
+
+
+def _no_unmeasurable_pulses(duty: FloatArray, limits: SafetyLimits) -> None:
+    """Round (in place) duties below MIN_DRIVEN_DUTY to 0 or to it, never beyond a limit."""
+    magnitude = np.abs(duty)
+    small = (magnitude > 0.0) & (magnitude < MIN_DRIVEN_DUTY)
+    if not small.any():
+        return
+    limit = np.where(duty > 0.0, limits.heat_duty_limit, limits.cool_duty_limit)
+    up = small & (magnitude >= 0.5 * MIN_DRIVEN_DUTY) & (limit >= MIN_DRIVEN_DUTY)
+    duty[small & ~up] = 0.0
+    duty[up] = np.sign(duty[up]) * MIN_DRIVEN_DUTY

@@ -9,8 +9,8 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from ted_array_driver.core.errors import ConfigError
-from ted_array_driver.core.protocol import BOARD_MAX_DUTY
-from ted_array_driver.core.safety import SafetyLimits, implausible, limit_duty
+from ted_array_driver.core.protocol import BOARD_MAX_DUTY, MIN_CURRENT_PULSE_S
+from ted_array_driver.core.safety import MIN_DRIVEN_DUTY, SafetyLimits, implausible, limit_duty
 
 SHAPE = (3, 4)
 LIMITS = SafetyLimits(max_temp_c=110.0, heat_duty_limit=0.7, cool_duty_limit=0.6)
@@ -36,6 +36,8 @@ def test_no_input_produces_heating_at_or_above_the_limit_or_beyond_the_duty_limi
     assert not out[~usable].any() and not out[~axis_ok].any()
     if not enabled:
         assert not out.any()
+    # Every pulse sent is one the boards can measure: zero, or >= MIN_CURRENT_PULSE_S.
+    assert not ((out != 0) & (np.abs(out) < MIN_DRIVEN_DUTY - 1e-12)).any()
 
 
 def test_heating_is_refused_at_the_limit_but_cooling_is_allowed() -> None:
@@ -74,3 +76,16 @@ def test_implausible_temperatures_are_flagged() -> None:
 def test_invalid_limits_are_rejected(kwargs) -> None:
     with pytest.raises(ConfigError):
         SafetyLimits(**kwargs)
+
+
+def test_the_smallest_duty_sent_is_a_pulse_the_boards_can_sample() -> None:
+    assert MIN_DRIVEN_DUTY * 5e-3 >= MIN_CURRENT_PULSE_S      # 5 ms PWM period
+    assert round(MIN_DRIVEN_DUTY * 127) == 2                  # 1/127 would be 39 us
+    duty = np.array([[0.004, -0.004, 0.009, -0.009], [0.0157, 0.5, -0.013, 0.0],
+                     [0.0, 0.0, 0.0, 0.0]])
+    out, _ = limit_duty(duty, (np.full(SHAPE, 50.0),), ONES, AXES_OK, True, LIMITS)
+    np.testing.assert_allclose(out[0], [0.0, 0.0, MIN_DRIVEN_DUTY, -MIN_DRIVEN_DUTY])
+    np.testing.assert_allclose(out[1], [MIN_DRIVEN_DUTY, 0.5, -MIN_DRIVEN_DUTY, 0.0])
+    tiny = SafetyLimits(heat_duty_limit=0.01, cool_duty_limit=0.01)
+    out, _ = limit_duty(duty, (np.full(SHAPE, 50.0),), ONES, AXES_OK, True, tiny)
+    assert not out.any()        # rounding up would pass the duty limit: zero instead
