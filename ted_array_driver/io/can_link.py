@@ -141,6 +141,12 @@ class CanLink:
     def is_open(self) -> bool:
         return self.bus is not None
 
+    @property
+    def reopening(self) -> bool:
+        """Whether the bus keeps failing: due for a reopen, or reopened and not sent on since."""
+        failing = max(self._failed_sends, self._failed_reads) >= REOPEN_AFTER_FAILURES
+        return failing or self._backoff_s > 0.0
+
     def open(self) -> None:
         """Open the bus; raise can.CanError, OSError or ValueError with the reason."""
         cfg = self.config

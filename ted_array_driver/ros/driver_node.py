@@ -61,7 +61,7 @@ from ted_array_driver.core.estimation import EstimatorParams
 from ted_array_driver.core.geometry import SEGMENTS_PER_AXIS, ArrayShape
 from ted_array_driver.io.can_link import BusFactory, CanLink, open_bus
 from ted_array_driver.ros.actions import ExcitationServer, SetTendonsServer
-from ted_array_driver.ros.diagnostics import LinkSnapshot, diagnostics
+from ted_array_driver.ros.diagnostics import HealthLog, LinkSnapshot, diagnostics
 from ted_array_driver.ros.messages import cycle_messages, goals_of, segment_values, stamp_of
 from ted_array_driver.ros.params import declare_from_specs
 from ted_array_driver.ros.run import StartupError, run
@@ -112,6 +112,7 @@ class DriverNode(LifecycleNode):
         self.config: DriverConfig | None = None
         self.core: ArrayDriver | None = None
         self.link: CanLink | None = None
+        self.health: HealthLog | None = None     # logs health transitions, per configure
         self._active = False
         #: The reason of the last failed transition ('' after a successful one).
         self.transition_error = ''
@@ -221,6 +222,7 @@ class DriverNode(LifecycleNode):
         link.open()
         with self.lock:
             self.config, self.core, self.link = config, core, link
+            self.health = HealthLog(logger, core, time.monotonic())
             self._frame_id = config.frame_id
             self._newest = self._delivered = None
             self.foreign_ids, self._last_foreign, self._foreign_after = 0, None, -1
@@ -242,7 +244,10 @@ class DriverNode(LifecycleNode):
             f'({core.profile.value}, {config.estimation_rate_hz:g} Hz, bus load '
             f'{100 * core.bus_load:.0f}%), feedback {config.feedback}; '
             f'{len(answering)} of {config.axes} boards answer')
-        if silent:
+        if len(silent) == config.axes:
+            logger.warn(f'no board answers within {BOARD_WAIT_S:g} s: check the bus (interface '
+                        'and channel), power and wiring (taken up when they do)')
+        elif silent:
             logger.warn(f'board(s) {", ".join(map(str, silent))} do not answer within '
                         f'{BOARD_WAIT_S:g} s: check power and wiring (taken up when they do)')
 
@@ -381,6 +386,9 @@ class DriverNode(LifecycleNode):
         self.readings_pub.publish(out.readings)
         self.hx_pub.publish(out.heat_exchanger)
         self._newest = s
+        health = self.health
+        if health is not None:
+            health.on_cycle(s, self.foreign_ids)
         if self._cycle_waiters:
             self._waiters_wake.trigger()
 
@@ -414,8 +422,10 @@ class DriverNode(LifecycleNode):
             if self._last_foreign is not None and (
                     self._foreign_after == core.counters.decode_errors):
                 reason = self._reason(core, self._last_foreign)  # the newest error was ours
-            extra = LinkSnapshot(self.foreign_ids, reason, p50, p99)
-            diag = diagnostics(self.get_name(), core, link, extra, time.monotonic(),
+            now_s = time.monotonic()
+            frame_age_s = self.health.monitor.frame_age_s(now_s) if self.health else math.inf
+            extra = LinkSnapshot(self.foreign_ids, reason, p50, p99, frame_age_s)
+            diag = diagnostics(self.get_name(), core, link, extra, now_s,
                                self.get_clock().now())
         self.diagnostics_pub.publish(diag)
 
