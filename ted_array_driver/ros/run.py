@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import faulthandler
 import sys
 from collections.abc import Callable
 
@@ -10,6 +11,10 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
+
+#: A shutdown still running after this long dumps every thread's stack to stderr, s: a
+#: stuck stop then says where it is stuck.
+STUCK_SHUTDOWN_S = 5.0
 
 
 class StartupError(RuntimeError):
@@ -47,6 +52,8 @@ def run(factory: Callable[[], Node], args: list[str] | None = None,
         rclpy.logging.get_logger('ted_array_driver').fatal(str(exc))
         raise SystemExit(2) from None
     finally:
+        # Never cancelled: the interpreter's own teardown, after this, can be what hangs.
+        faulthandler.dump_traceback_later(STUCK_SHUTDOWN_S, exit=False)
         if node is not None:
             shutdown = getattr(node, 'shutdown', None)
             if callable(shutdown):
