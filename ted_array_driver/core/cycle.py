@@ -368,11 +368,12 @@ class ArrayDriver:
             _FAULT_OF_MASK[status.saturated_mask, 0] | _FAULT_OF_MASK[status.open_mask, 1]
             | _FAULT_OF_MASK[status.overcurrent_mask, 2])
         # A TED's reading needs its Seebeck and its DRIVE frame (a partial report has NaN
-        # where a frame is missing; the applied duty of a whole report is never NaN). A
-        # faulted channel's valid V_S is still a reading: its estimate goes on (flagged by
-        # its fault bits, which keep it out of control); the board reports none (NaN) where
-        # it has none, e.g. an open TED.
-        self._seebeck_ok[a] = np.isfinite(self._seebeck[a])
+        # where a frame is missing; the applied duty of a whole report is never NaN). An
+        # open or over-current channel's V_S is still a reading: its estimate goes on
+        # (flagged by its fault bits, which keep it out of control). A window with samples
+        # at an ADC rail is not: its mean is of the samples off the rail only, biased.
+        self._seebeck_ok[a] = (np.isfinite(self._seebeck[a])
+                               & ((self._channel_fault[a] & SegmentFault.SATURATED) == 0))
         self._report_valid[a] = self._seebeck_ok[a] & np.isfinite(self._duty_applied[a])
         if not self._have.any():
             self._sub_started_s = now_s

@@ -43,3 +43,18 @@ def test_a_segment_without_readings_has_no_estimate() -> None:
     others = np.ones(state.temperature_c.shape, bool)
     others[AXIS, SEG] = False
     assert np.isfinite(state.temperature_c[others]).all()
+
+
+def test_a_window_with_samples_at_an_adc_rail_is_no_reading() -> None:
+    # The board's mean leaves the samples at the rail out, so the rest are biased: such a
+    # window is flagged SATURATED and is not a reading, though its V_S is a number.
+    loop = Loopback(seed=4)
+    loop.run(1.0)
+    loop.sim.inject(Fault.SATURATED_ADC, AXIS, SEG, 0.0, 0.006)   # 1 of a window's 4 samples
+    loop.run(0.2)
+    flagged = [s for s in loop.states if s.segment_fault[AXIS, SEG] & SegmentFault.SATURATED]
+    assert flagged
+    for state in flagged:
+        assert math.isfinite(state.seebeck_v[AXIS, SEG])       # the mean of the others
+        assert not state.valid[AXIS, SEG]
+    assert loop.states[-1].valid[AXIS, SEG]                    # and back once it has gone
