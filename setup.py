@@ -29,10 +29,10 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'driver = ted_array_driver.ros.driver_node:main',
-            'sim = ted_array_sim.node:main',
-            'record = ted_array_driver.tools.record:main',
-            'calibrate = ted_array_driver.tools.calibrate:main',
+            'driver = ted_array_driver.executables:driver',
+            'sim = ted_array_driver.executables:sim',
+            'record = ted_array_driver.executables:record',
+            'calibrate = ted_array_driver.executables:calibrate',
         ],
     },
 )

@@ -112,21 +112,26 @@ class SimNode(Node):
         self._set_silent_boards(p['silent_boards'])
         self._rng = np.random.default_rng(p['seed'] + 7919)
         self._lock = threading.Lock()        # guards self.sim between the two threads
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name='simulation', daemon=True)
         # No receive filters: python-can's recv(timeout=0) returns None at the first frame a
         # filter drops, which would end the drain below early (udp_multicast echoes our own
         # reports back to us). Board frames are skipped by id instead.
         self.bus = open_bus(p['can_interface'], p['can_channel'], p['can_fd'])
-        self.reference_pub = self.create_publisher(
-            SegmentTemperatures, 'reference_temperature', 10)
-        self.truth_pub = self.create_publisher(SimTruth, 'truth', 10)
-        self.clock_pub = self.create_publisher(Clock, '/clock', CLOCK_QOS)
-        self.create_service(InjectFault, 'inject_fault', self._on_inject_fault)
-        self.add_on_set_parameters_callback(self._validate_parameters)
-        self.add_post_set_parameters_callback(self._apply_parameters)
-        self._truth_period_s = 1.0 / float(p['truth_rate_hz'])
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name='simulation', daemon=True)
-        self._thread.start()
+        try:
+            self.reference_pub = self.create_publisher(
+                SegmentTemperatures, 'reference_temperature', 10)
+            self.truth_pub = self.create_publisher(SimTruth, 'truth', 10)
+            self.clock_pub = self.create_publisher(Clock, '/clock', CLOCK_QOS)
+            self.create_service(InjectFault, 'inject_fault', self._on_inject_fault)
+            self.add_on_set_parameters_callback(self._validate_parameters)
+            self.add_post_set_parameters_callback(self._apply_parameters)
+            self._truth_period_s = 1.0 / float(p['truth_rate_hz'])
+            self._thread.start()
+        except BaseException:
+            # e.g. Ctrl-C while constructing: run() never gets this node to shut it down.
+            self.shutdown()
+            raise
         self.get_logger().info(
             f'sim up: {p["axes"]} boards on {p["can_interface"]}:{p["can_channel"]}, seed '
             f'{p["seed"]}, {self.rate_factor:g}x real time')
@@ -277,7 +282,8 @@ class SimNode(Node):
     def shutdown(self) -> None:
         """Stop the simulation thread and close the bus."""
         self._stop.set()
-        self._thread.join(timeout=2.0)
+        if self._thread.is_alive():
+            self._thread.join(timeout=2.0)
         self.bus.shutdown()
 
 

@@ -36,6 +36,10 @@ def run(factory: Callable[[], Node], args: list[str] | None = None,
         # e.g. a malformed --ros-args: say so in one line, no traceback.
         print(f'invalid ROS arguments: {exc}', file=sys.stderr)
         raise SystemExit(2) from None
+    except KeyboardInterrupt:
+        # Ctrl-C before rclpy's handler was in (ted_array_driver/executables.py): a stop.
+        rclpy.try_shutdown()
+        return
     node = None
     try:
         node = factory()
