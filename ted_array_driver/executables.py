@@ -5,7 +5,9 @@ process managers) inherits SIGINT *ignored*. rclpy installs its own handler only
 ``rclpy.init``, about a second after start (the imports come first), so a SIGINT before
 then was discarded by the kernel and the node ran on as if never asked to stop. Each entry
 point here takes SIGINT back before importing its program; an interrupt during the imports
-ends the program quietly, as one while it runs does. This module imports nothing heavy.
+ends the program quietly, as one while it runs does. This module imports nothing heavy. (The
+interpreter's own start and the console-script wrapper run before it: a SIGINT inherited
+ignored is still lost in those first tenths of a second.)
 """
 
 from __future__ import annotations

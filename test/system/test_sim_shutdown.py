@@ -5,7 +5,9 @@ the background of a non-interactive shell inherits SIGINT ignored, and rclpy's h
 comes with ``rclpy.init``, a second or more into the start; a SIGINT before then was lost
 (12 of 32 starts here hung so). ted_array_driver/executables.py takes SIGINT back first.
 Half the starts here inherit SIGINT ignored, half at its default; each gets its SIGINT at
-a different moment of the start, from the first instant of our code to after 'sim up'.
+a different moment of the start, up to after 'sim up': from the exec at the default, and
+from the moment our code takes SIGINT back when inherited ignored (before that moment the
+kernel discards it, and nothing in a Python program can help: the interpreter's start).
 """
 
 from __future__ import annotations
@@ -49,6 +51,17 @@ def execed(pid: int, exe: pathlib.Path) -> bool:
     """Whether the launcher of ``pid`` has exec'd the executable (its command line says so)."""
     cmdline = pathlib.Path(f'/proc/{pid}/cmdline').read_bytes().split(b'\0')
     return any(part == str(exe).encode() for part in cmdline) and b'-c' not in cmdline
+
+
+def stopped_by_the_signal(code: int | None, output: str) -> bool:
+    """Whether the exit was the SIGINT's doing: the node's stop, or before our code ran.
+
+    0: the node stopped; -SIGINT: killed by it before Python had its handler in; 1 with
+    Python's 'Fatal Python error' on a KeyboardInterrupt: interrupted during the
+    interpreter's own start (its site imports), before any code of ours.
+    """
+    interpreter_start = 'Fatal Python error' in output and 'KeyboardInterrupt' in output
+    return code in (0, -signal.SIGINT) or (code == 1 and interpreter_start)
 
 
 class Start:
@@ -105,8 +118,7 @@ def test_the_sim_stops_within_2_s_of_sigint_at_any_moment_of_its_start() -> None
         took_s, code = start.stop()
         output = start.output()
         before_up += 'sim up' not in output
-        # 0: stopped by the node; -SIGINT: killed by it before Python's handler was in.
-        if took_s > STOP_S or code not in (0, -signal.SIGINT):
+        if took_s > STOP_S or not stopped_by_the_signal(code, output):
             failed.append(f'start {k} ({disposition}, SIGINT {fraction * start_s:.2f} s in): '
                           f'stop took {took_s:.1f} s, exit code {code}:\n{output[-3000:]}')
     assert not failed, '\n'.join(failed)
