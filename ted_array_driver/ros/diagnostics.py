@@ -39,6 +39,21 @@ def _values(pairs: tuple[tuple[str, object], ...]) -> list[KeyValue]:
     return [KeyValue(key=k, value=str(v)) for k, v in pairs]
 
 
+def start_warning(answering: list[int], axes: int, wait_s: float) -> str:
+    """Return the start's warning for the boards not in ``answering`` after ``wait_s``.
+
+    '' when every board answered.
+    """
+    silent = [a for a in range(axes) if a not in answering]
+    if len(silent) == axes:
+        return (f'no board answers within {wait_s:g} s: check the bus (interface and '
+                'channel), power and wiring (taken up when they do)')
+    if silent:
+        return (f'board(s) {", ".join(map(str, silent))} do not answer within {wait_s:g} s: '
+                'check power and wiring (taken up when they do)')
+    return ''
+
+
 def flag_names(flags: BoardFlag | None) -> str:
     """``'NONE'``, ``'ADC_SATURATED|OPEN_TED'``, or ``'never reported'`` (no STATUS yet)."""
     if flags is None:

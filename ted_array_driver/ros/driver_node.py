@@ -61,7 +61,7 @@ from ted_array_driver.core.estimation import EstimatorParams
 from ted_array_driver.core.geometry import SEGMENTS_PER_AXIS, ArrayShape
 from ted_array_driver.io.can_link import BusFactory, CanLink, open_bus
 from ted_array_driver.ros.actions import ExcitationServer, SetTendonsServer
-from ted_array_driver.ros.diagnostics import HealthLog, LinkSnapshot, diagnostics
+from ted_array_driver.ros.diagnostics import HealthLog, LinkSnapshot, diagnostics, start_warning
 from ted_array_driver.ros.messages import cycle_messages, goals_of, segment_values, stamp_of
 from ted_array_driver.ros.params import declare_from_specs
 from ted_array_driver.ros.run import StartupError, run
@@ -238,18 +238,14 @@ class DriverNode(LifecycleNode):
                 "no calibration_file: using the seed's b_ss = 98.4 degC/V and d_ss = 7.37 "
                 "degC/A^2 for every segment; estimates will be off by the segments' spread")
         answering = self._wait_for_boards(BOARD_WAIT_S)
-        silent = [a for a in range(config.axes) if a not in answering]
         logger.info(
             f'configured: {config.axes} boards on {config.can.interface}:{config.can.channel} '
             f'({core.profile.value}, {config.estimation_rate_hz:g} Hz, bus load '
             f'{100 * core.bus_load:.0f}%), feedback {config.feedback}; '
             f'{len(answering)} of {config.axes} boards answer')
-        if len(silent) == config.axes:
-            logger.warn(f'no board answers within {BOARD_WAIT_S:g} s: check the bus (interface '
-                        'and channel), power and wiring (taken up when they do)')
-        elif silent:
-            logger.warn(f'board(s) {", ".join(map(str, silent))} do not answer within '
-                        f'{BOARD_WAIT_S:g} s: check power and wiring (taken up when they do)')
+        warning = start_warning(answering, config.axes, BOARD_WAIT_S)
+        if warning:
+            logger.warn(warning)
 
     def _wait_for_boards(self, timeout_s: float) -> list[int]:
         """Wait until every board has reported (at most ``timeout_s``); return those that did."""
@@ -469,8 +465,8 @@ class DriverNode(LifecycleNode):
         self._command('tendon_goals', lambda: goals_of(msg), self._set_goals)
 
     def _set_goals(self, core: ArrayDriver, goals: tuple[Any, Any]) -> None:
+        """Set the goals; an action goal on these axes is preempted (its result says so)."""
         core.set_goals(*goals)
-        # Preempts an action goal on these axes (its result says so).
         self.set_tendons.preempt(goals[0], 'a tendon_goals message')
 
     def _on_override(self, msg: SegmentTemperatures) -> None:

@@ -80,3 +80,16 @@ def test_the_layer_check_catches_a_core_module_importing_rclpy_or_a_bus(
     assert found == ['core/bad.py:1: imports rclpy',
                      'core/bad.py:2: imports can.Bus (only can.Message)',
                      'core/bad.py:3: imports ted_array_driver.ros']
+
+
+#: The longest a source file may grow, lines: a module a newcomer can read whole.
+MAX_SOURCE_LINES = 600
+SOURCE_FOLDERS = ('ted_array_driver', 'ted_array_sim', 'test', 'bench', 'scripts', 'launch')
+
+
+def test_no_source_file_is_longer_than_600_lines() -> None:
+    lengths = {path: len(path.read_text().splitlines())
+               for folder in SOURCE_FOLDERS for path in sorted((REPO / folder).rglob('*.py'))}
+    assert len(lengths) > 100
+    assert [f'{p.relative_to(REPO)}: {n} lines' for p, n in lengths.items()
+            if n > MAX_SOURCE_LINES] == []
