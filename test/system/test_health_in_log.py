@@ -59,6 +59,17 @@ def test_a_silent_board_is_logged_stale_once_and_back_once() -> None:
         hand.start()
         axis = 5
         mine = f'board {axis} '
+
+        def settled() -> bool:
+            # Every 'stale' of this board so far has its 'back' (a loaded start can make a
+            # board stale for a cycle): the next 'stale' line is the injected silence's.
+            lines = [m for _, _, m in log_lines(hand) if mine in m]
+            return (len([m for m in lines if ' stale' in m])
+                    == len([m for m in lines if ' back' in m]))
+
+        hand.wait_state(lambda s: s.board_status[axis] == ArrayState.BOARD_OK, 10.0,
+                        'board ok')
+        assert wait_for(settled, 10.0), log_lines(hand)[-20:]
         before = len([m for _, _, m in log_lines(hand) if mine in m])
         hand.inject(InjectFault.Request.FAULT_SILENT, axis=axis, duration_s=1.5)
         hand.wait_state(lambda s: s.board_status[axis] == ArrayState.BOARD_STALE, 5.0,
