@@ -3,12 +3,16 @@
 In-process against the sim node on the virtual bus; the driver's bus is wrapped by
 :class:`faulty_bus.FaultyBus`, which raises python-can's own exceptions on command. The sim
 runs at 3x real time (test/node/conftest.py), so its time, not the wall clock, tells how
-many control cycles were due: one per 20 ms of simulated time.
+many control cycles were due: one per 20 ms of simulated time. A loaded machine may leave
+some of them unread in the driver's receive queue at the end of a window: those are due,
+not missed, and are counted as such (:func:`queued_reports`), so the figure does not depend
+on how the two threads were scheduled.
 """
 
 from __future__ import annotations
 
 import time
+from collections import Counter
 from collections.abc import Callable
 
 import pytest
@@ -24,6 +28,7 @@ from faulty_bus import (
 )
 from ted_array_msgs.msg import ArrayState, TendonGoals
 
+from ted_array_driver.core.protocol.spec import REPORT_FD, REPORT_ID, REPORT_ID_STRIDE, STATUS
 from ted_array_driver.io.can_link import REOPEN_AFTER_FAILURES, open_bus
 
 #: Cycles per second of simulated time (the boards' report rate).
@@ -94,20 +99,54 @@ def watched(faults: BusFaults, hand_factory) -> Watched:
     return w
 
 
+#: The part (arbitration id within a board's stride) of the frame that opens each report.
+_OPENING_PARTS = frozenset({STATUS.base_id - REPORT_ID, REPORT_FD.base_id - REPORT_ID})
+
+
+def queued_reports(w: Watched) -> int:
+    """Reports the sim has sent that the driver has not read yet, for the busiest board.
+
+    Counted in the virtual bus's receive queue under the faulty wrapper (our seam).
+    """
+    bus = w.driver.link.bus if w.driver.link is not None else None
+    inner = getattr(bus, '_inner', None)
+    if inner is None:
+        return 0
+    per_board = Counter(
+        (m.arbitration_id - REPORT_ID) // REPORT_ID_STRIDE for m in list(inner.queue.queue)
+        if m.arbitration_id >= REPORT_ID
+        and (m.arbitration_id - REPORT_ID) % REPORT_ID_STRIDE in _OPENING_PARTS)
+    return max(per_board.values(), default=0)
+
+
+def _mark(w: Watched) -> tuple[int, float, int]:
+    # Under the sim's lock its thread is between two periods, so its time and the frames
+    # it sent agree (to the one period it may still be sending); under the driver's lock the
+    # control thread neither reads a frame into a cycle nor runs one, so the queue and the
+    # counter agree (to the one frame it may hold).
+    with w.hand.sim._lock, w.driver.lock:
+        t = w.sim_time_s()
+        queued = queued_reports(w)
+        return w.driver.core.counters.cycles, t, queued
+
+
 def cycles_during(w: Watched, seconds: float) -> tuple[int, float]:
     """Run for ``seconds`` of wall time; return (cycles run, cycles due by the sim's time).
 
-    Both read in-process (the core's counter, the sim's clock): no DDS delivery in between.
-    The states of the window must have been published too.
+    Read in-process (the core's counter, the sim's clock, the driver's receive queue): no
+    DDS delivery in between. Cycles run are those run in the window plus the reports still
+    queued at its end, less those queued at its start (a cycle closed late, its late boards'
+    reports in a cycle of their own, counts twice: the figure is a lower bound's test, not an
+    exact one). The states of the window must have been published too.
     """
     published = len(w.hand.states)
-    c0, t0 = w.driver.core.counters.cycles, w.sim_time_s()
+    c0, t0, q0 = _mark(w)
     time.sleep(seconds)
-    c1, t1 = w.driver.core.counters.cycles, w.sim_time_s()
+    c1, t1, q1 = _mark(w)
     due = (t1 - t0) * CYCLE_HZ
     w.hand.wait_for(lambda s: s.cycle >= c1, 5.0)
     assert len(w.hand.states) - published >= (1.0 - MISSED_BUDGET) * (c1 - c0)
-    return c1 - c0, due
+    return c1 - c0 + q1 - q0, due
 
 
 @pytest.mark.parametrize('fault', [buffer_full, no_buffer_space],
