@@ -22,8 +22,9 @@ Pure (numpy, PyYAML); no ROS, no logging. Schema ``ted_array_calibration/1``::
       static_r2:       [[...]]  # eq. 5 fit on the steady samples (.nan: not fitted)
       static_rms_c:    [[...]]  # degC
       static_samples:  [[...]]  # steady samples used (integers)
-      peltier_term:    [[...]]  # fitted | off | not_separable | constrained (how e_ss was
-                                # obtained, identification.PeltierTerm); optional: absent
+      peltier_term:    [[...]]  # fitted | off | not_separable | constrained | dropped |
+                                # negative | prior (how e_ss was obtained and why the fit
+                                # simplified, identification.PeltierTerm); optional: absent
                                 # means off where e_ss is 0, fitted elsewhere
       dynamic_r2:      [[...]]  # R^2 of the one-step increments of eq. 23
       dynamic_rms_c:   [[...]]  # degC, eq. 23 run open-loop on V_S against the reference

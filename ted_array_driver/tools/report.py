@@ -34,6 +34,7 @@ from ted_array_driver.core.atomic_write import atomic_write, atomic_write_text
 from ted_array_driver.core.calibration_file import Calibration
 from ted_array_driver.core.estimation import EstimatorParams, simulate, static_estimate
 from ted_array_driver.core.identification import (
+    SIMPLIFIED,
     FitMethod,
     IdentificationOptions,
     PeltierTerm,
@@ -128,10 +129,35 @@ def _statistics_lines(calibration: Calibration) -> list[str]:
     return lines
 
 
+def simplification_lines(calibration: Calibration, limit: int | None = None) -> list[str]:
+    """Return a line per fitted segment whose model the fit simplified, saying why.
+
+    'axis A segment S: <why>' (:data:`~ted_array_driver.core.identification.SIMPLIFIED`),
+    under a heading with their count; at most ``limit`` segment lines (None: all).
+    """
+    q = calibration.quality
+    if q is None:
+        return []
+    simplified = fitted_mask(calibration) & np.isin(q.peltier_term, SIMPLIFIED)
+    where = np.argwhere(simplified)
+    if not where.size:
+        return []
+    fitted = int(np.count_nonzero(fitted_mask(calibration)))
+    lines = [f'simplified models, {len(where)} of {fitted} fitted segments (the data did not '
+             'identify the full eq. 5 there):']
+    shown = where if limit is None else where[:limit]
+    lines += [f'  axis {int(a)} segment {int(s)}: '
+              f'{PeltierTerm(int(q.peltier_term[a, s])).description}' for a, s in shown]
+    if len(shown) < len(where):
+        lines.append(f'  and {len(where) - len(shown)} more (summary.txt of --report)')
+    return lines
+
+
 def summary_text(calibration: Calibration, header: Sequence[str], full: bool = True,
                  worst: int = 8, extra: Sequence[str] = ()) -> str:
-    """Return the summary: header, fit statistics, worst segments, (full) every segment."""
-    lines = [*header, *_statistics_lines(calibration), *extra]
+    """Return the summary: header, statistics, simplified models, worst and (full) all rows."""
+    lines = [*header, *_statistics_lines(calibration), *extra,
+             *simplification_lines(calibration, None if full else 12)]
     rows = worst_segments(calibration, worst)
     if rows:
         lines += ['', f'worst {len(rows)} segments by dynamic RMS:', _TABLE_HEADER,

@@ -73,6 +73,7 @@ def test_excite_record_calibrate_deploy_makes_the_estimates_clearly_better(tmp_p
     hand = SystemHand(driver={'calibration_file': "''"}, sim=sim, priority=True)
     bag = tmp_path / 'excitation'
     output = tmp_path / 'hand.yaml'
+    recorder = None
     try:
         hand.start()
         default_rms, _ = cycle_goals_rms(hand, 12.0, seed=1)
@@ -102,6 +103,8 @@ def test_excite_record_calibrate_deploy_makes_the_estimates_clearly_better(tmp_p
             since=restarted)
         fitted_rms, _ = cycle_goals_rms(hand, 12.0, seed=1)
     finally:
+        if recorder is not None and recorder.alive():       # a failed excitation
+            recorder.stop(signal.SIGINT, timeout_s=30.0)
         hand.close()
     print(f'\nestimate RMS against the sim truth: seed defaults {default_rms:.2f} degC, '
           f'calibrated {fitted_rms:.2f} degC'

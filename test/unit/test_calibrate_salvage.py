@@ -23,6 +23,7 @@ from rosbags.typesys.store import Typestore
 
 from ted_array_driver.core.calibration_file import Calibration
 from ted_array_driver.core.geometry import ArrayShape
+from ted_array_driver.core.identification import FitFailure
 
 HELPER = Path(__file__).resolve().parents[1] / 'calibration_bags.py'
 
@@ -120,7 +121,9 @@ def test_a_bag_cut_too_early_to_calibrate_says_so(
     bag = cut_copy(full_bags, tmp_path, 0.3)
     error = refuses(bag, tmp_path / 'c.yaml', 'could not be fitted', 'the bag was cut off: only',
                     notes=True)
-    assert 'no steady-state windows' in error or 'no excitation' in error
+    # The simplified models take the segments with one steady state (PeltierTerm.PRIOR);
+    # the ones left are named with their reason.
+    assert any(f.description in error for f in FitFailure if f != FitFailure.NONE)
 
 
 def sigkill_after_first_line(args: list[str]) -> str:

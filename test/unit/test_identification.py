@@ -8,6 +8,7 @@ from typing import NamedTuple
 
 import numpy as np
 import pytest
+from calibrate_support import one_window_only, replaced
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose, assert_array_equal
@@ -116,16 +117,6 @@ def synthetic(seed: int = 0, shape=(12, 8), duration_s: float = 420.0,
         time_s, temp + rng.normal(0, reference_noise_c, temp.shape), hx, joule, measured_v,
         peltier_w=current * duty * measured_v)
     return recording, Truth(b_ss, d_ss, e_ss_, b0, b1, temp, peltier, plateaus)
-
-
-def replaced(recording: Recording, **changes) -> Recording:
-    """The recording with some of its arrays replaced."""
-    fields = dict(time_s=recording.time_s, reference_c=recording.reference_c,
-                  heat_exchanger_c=recording.heat_exchanger_c, joule_a2=recording.joule_a2,
-                  seebeck_v=recording.seebeck_v, peltier_w=recording.peltier_w,
-                  valid=recording.valid)
-    fields.update(changes)
-    return Recording(**fields)
 
 
 def static_lstsq(recording: Recording, mask: np.ndarray, regressors: tuple[str, ...]):
@@ -289,16 +280,98 @@ def test_q_not_separable_from_p_and_v_falls_back_to_the_seeds_fit_and_says_so() 
     assert notes[0].startswith('axis 0 segment 0: e_ss = 0: Q is not separable')
 
 
-def test_a_clearly_negative_e_ss_fails_the_segment_naming_the_sign_of_q() -> None:
-    recording, _ = synthetic(seed=9, shape=(1, 2), duration_s=300.0)
+def test_a_clearly_negative_e_ss_on_most_segments_fails_them_naming_the_sign_of_q() -> None:
+    recording, _ = synthetic(seed=9, shape=(1, 3), duration_s=300.0)
     peltier = recording.peltier_w.copy()
-    peltier[:, 0, 1] *= -1.0   # the wrong sign convention on one segment
+    peltier[:, 0, 1:] *= -1.0   # the wrong sign convention on two of three segments
     result = fit_static(replaced(recording, peltier_w=peltier))
     assert result.reason[0, 0] == FitFailure.NONE
-    assert result.reason[0, 1] == FitFailure.PELTIER_NEGATIVE
+    assert list(result.reason[0, 1:]) == [FitFailure.PELTIER_NEGATIVE] * 2
     assert math.isnan(result.e_ss_c_per_w[0, 1]) and math.isnan(result.b_ss_c_per_v[0, 1])
     with pytest.raises(CalibrationError, match=r'axis 0 segment 1: fitted e_ss clearly negative'):
         require_fitted(result)
+
+
+def test_a_clearly_negative_e_ss_on_one_segment_drops_its_term_and_says_so() -> None:
+    recording, _ = synthetic(seed=9, shape=(1, 6), duration_s=300.0)
+    peltier = recording.peltier_w.copy()
+    peltier[:, 0, 1] *= -1.0   # a term this segment's data do not identify
+    damaged = replaced(recording, peltier_w=peltier)
+    result = fit_static(damaged)
+    assert result.ok.all()
+    assert result.peltier_term[0, 1] == PeltierTerm.NEGATIVE
+    assert np.all(np.delete(result.peltier_term[0], 1) == PeltierTerm.FITTED)
+    # the segment keeps the seed's two-regressor fit of its data, exactly
+    d_ss, b_ss = static_lstsq(damaged, detect_steady_state(damaged).mask,
+                              ('joule_a2', 'seebeck_v'))
+    assert result.e_ss_c_per_w[0, 1] == 0.0
+    assert_allclose([result.d_ss_c_per_a2[0, 1], result.b_ss_c_per_v[0, 1]],
+                    [d_ss[0, 1], b_ss[0, 1]], rtol=1e-8)
+    assert [n.split(' (')[0] for n in result.peltier_notes()] == [
+        'axis 0 segment 1: e_ss = 0: fitted clearly negative on this segment only']
+
+
+def test_a_peltier_term_that_drives_d_ss_negative_is_dropped_for_the_two_regressor_fit() -> None:
+    recording, truth = synthetic(seed=2, shape=(1, 3), duration_s=300.0)
+    peltier = recording.peltier_w.copy()
+    # Q' = Q + 1.3 P: the true model in Q' has d_ss - 1.3 e_ss < 0 (d / e = 1.2 here), a Q
+    # that trades against P, still separable from P and V_S on the steady states
+    assert truth.d_ss[0, 2] < 1.3 * truth.e_ss[0, 2]
+    peltier[:, 0, 2] += 1.3 * recording.joule_a2[:, 0, 2]
+    damaged = replaced(recording, peltier_w=peltier)
+    three = static_lstsq(damaged, detect_steady_state(damaged).mask,
+                         ('joule_a2', 'peltier_w', 'seebeck_v'))
+    assert three[0, 0, 2] < 0.0   # the premise: the full fit's d_ss is out of range
+    result = fit_static(damaged)
+    assert result.ok.all()
+    assert list(result.peltier_term[0]) == [PeltierTerm.FITTED] * 2 + [PeltierTerm.DROPPED]
+    d_ss, b_ss = static_lstsq(damaged, detect_steady_state(damaged).mask,
+                              ('joule_a2', 'seebeck_v'))
+    assert_allclose([result.d_ss_c_per_a2[0, 2], result.b_ss_c_per_v[0, 2]],
+                    [d_ss[0, 2], b_ss[0, 2]], rtol=1e-8)
+    assert result.peltier_notes()[0].startswith('axis 0 segment 2: e_ss = 0: with it b_ss or')
+
+
+def test_a_segment_with_one_steady_state_takes_d_ss_e_ss_from_the_array_and_fits_b_ss() -> None:
+    recording, truth = synthetic(seed=3, shape=(1, 6), duration_s=300.0)
+    thin = one_window_only(recording, (0, 5))
+    assert detect_steady_state(thin).windows[0, 5] == 1
+    result = fit_static(thin)
+    assert result.ok.all()
+    assert result.peltier_term[0, 5] == PeltierTerm.PRIOR
+    others = result.peltier_term[0, :5] == PeltierTerm.FITTED
+    assert others.all()
+    e_prior = np.median(result.e_ss_c_per_w[0, :5])
+    assert result.e_ss_c_per_w[0, 5] == e_prior
+    # one window is one equation: the array decides along what it leaves open, so b_ss
+    # and d_ss land within the array's spread (b_ss 90-106, d_ss 6-9 degC/A^2 drawn)
+    assert abs(result.b_ss_c_per_v[0, 5] / truth.b_ss[0, 5] - 1.0) < 0.1
+    assert 5.0 < result.d_ss_c_per_a2[0, 5] < 10.0
+    assert result.rms_c[0, 5] < 0.2
+    assert result.peltier_notes()[0].startswith(
+        "axis 0 segment 5: b_ss, d_ss regularised toward the array's fitted segments")
+    # without enough segments to take the prior from, the segment is refused as before
+    strict = fit_static(thin, IdentificationOptions(min_prior_segments=6))
+    assert strict.reason[0, 5] == FitFailure.NO_STATIC_EXCITATION
+    assert strict.reason[0, :5].tolist() == [FitFailure.NONE] * 5
+    # nor is a fit kept whose residual says the simpler model does not fit
+    loose = fit_static(thin, IdentificationOptions(max_prior_rms_c=0.01))
+    assert loose.reason[0, 5] == FitFailure.NO_STATIC_EXCITATION
+
+
+def test_a_reversed_ted_well_excited_is_refused_not_pulled_to_the_array() -> None:
+    # A TED wired the wrong way round: V_S (and Q with it) of the opposite sign on one
+    # segment, its steady states well spread in P and V_S. Its data say b_ss < 0: that is
+    # the segment, not a lack of excitation, and no prior may overrule it.
+    recording, _ = synthetic(seed=4, shape=(1, 6), duration_s=300.0)
+    seebeck, peltier = recording.seebeck_v.copy(), recording.peltier_w.copy()
+    seebeck[:, 0, 2] *= -1.0
+    peltier[:, 0, 2] *= -1.0
+    result = fit_static(replaced(recording, seebeck_v=seebeck, peltier_w=peltier))
+    assert result.reason[0, 2] == FitFailure.OUT_OF_RANGE
+    assert result.peltier_term[0, 2] != PeltierTerm.PRIOR
+    assert math.isnan(result.b_ss_c_per_v[0, 2])
+    assert np.delete(result.ok[0], 2).all()
 
 
 def test_fit_quality_is_reported_per_segment(data) -> None:

@@ -57,7 +57,7 @@ from ted_array_driver.core.identification.options import (
     IdentificationOptions,
 )
 from ted_array_driver.core.identification.recording import Recording
-from ted_array_driver.core.identification.static_fit import StaticFit, fit_static
+from ted_array_driver.core.identification.static_fit import SIMPLIFIED, StaticFit, fit_static
 from ted_array_driver.core.identification.steady import (
     SteadyState,
     SteadyStateCriteria,
@@ -70,6 +70,7 @@ __all__ = [
     'FitMethod',
     'Identification',
     'IdentificationOptions',
+    'SIMPLIFIED',
     'PeltierTerm',
     'Recording',
     'StaticFit',

@@ -69,6 +69,26 @@ class PeltierTerm(_Described):
     CONSTRAINED = 3, 'e_ss = 0: the unconstrained fit was slightly negative'
     """The unconstrained fit gave a slightly negative e_ss (within the tolerance): the
     least-squares solution under e_ss >= 0 is e_ss = 0, i.e. the two-regressor fit."""
+    DROPPED = 4, ('e_ss = 0: with it b_ss or d_ss left the physical range (the '
+                  'two-regressor fit)')
+    """With the term the fit left the physical range (b_ss <= 0 or d_ss < 0: Q traded
+    against P and V_S) while the two-regressor fit is inside it: e_ss = 0, the seed's
+    model, rather than a refused segment."""
+    NEGATIVE = 5, ('e_ss = 0: fitted clearly negative on this segment only (Q weakly '
+                   'excited; the two-regressor fit)')
+    """The unconstrained e_ss was below -tolerance on a few segments only: a wrong sign of Q
+    would be array-wide (the driver computes Q alike for all), so the term is taken as
+    not identified there and dropped (:attr:`FitFailure.PELTIER_NEGATIVE` when it is on
+    many)."""
+    PRIOR = 6, ("b_ss, d_ss regularised toward the array's fitted segments, e_ss their "
+                'median (the steady states did not tell P from V_S well enough)')
+    """The steady states cannot separate d_ss from b_ss (too few windows, or all at nearly
+    proportional P and V_S), so the two-regressor fit is missing, out of range or
+    ill-conditioned (``min_static_separation``): e_ss is
+    the median over the segments of the same recording fitted with the more common model,
+    and b_ss, d_ss are fitted on the segment's steady states with a prior, those segments'
+    median and spread (kept only if in range and with a small residual:
+    ``max_prior_rms_c``)."""
 
 
 class FitMethod(IntEnum):

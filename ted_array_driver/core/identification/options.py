@@ -38,6 +38,23 @@ class IdentificationOptions:
             noise around 0 and is put at 0 (:attr:`PeltierTerm.CONSTRAINED`); below
             -tolerance the segment fails (:attr:`FitFailure.PELTIER_NEGATIVE`): e_ss is R_HE,
             several K/W, so a clearly negative fit means Q has the wrong sign.
+        peltier_sign_error_fraction: where at least this share of the segments with a
+            separable Q fit e_ss clearly negative, Q's sign is taken to be wrong and those
+            segments fail (:attr:`FitFailure.PELTIER_NEGATIVE`); below it, each such
+            segment drops the term (:attr:`PeltierTerm.NEGATIVE`).
+        min_prior_segments, min_prior_fraction: segments fitted with one model (a number,
+            and a share of the array) that a segment whose steady states do not separate P
+            from V_S needs for its prior (their median and spread,
+            :attr:`PeltierTerm.PRIOR`); fewer, and such a segment fails as before: a
+            recording that most segments cannot be fitted from is a bad recording.
+        min_static_separation: smallest 1 - cos^2 of P and V_S over a segment's steady
+            samples with which its own two-regressor fit stands; below it the fit is
+            regularised toward the array (:attr:`PeltierTerm.PRIOR`): two windows both
+            cooling (P and V_S nearly proportional, 1 - cos^2 8e-4) fitted b_ss 37 in a
+            calibration-loop run, the array's median 97. Well-excited segments: 0.2-0.9.
+        max_prior_rms_c: largest RMS residual on the steady samples, degC, with which a
+            segment's fit toward the prior is kept (a healthy segment's fit reaches ~0.1-0.3
+            degC; the seed's spec was 2-3 degC open loop).
         transient_refinements: rounds of :func:`identify` refitting on steady samples
             corrected by the fitted model (:func:`remaining_transient`); 0 is the plain
             steady-state fit.
@@ -55,6 +72,11 @@ class IdentificationOptions:
     min_peltier_span_w: float = 0.1
     min_peltier_separation: float = 0.001
     peltier_negative_tolerance_c_per_w: float = 1.0
+    peltier_sign_error_fraction: float = 0.5
+    min_prior_segments: int = 4
+    min_prior_fraction: float = 0.5
+    min_static_separation: float = 0.01
+    max_prior_rms_c: float = 1.0
     transient_refinements: int = 1
 
 

@@ -25,7 +25,9 @@ class SteadyStateCriteria:
 
     A sample is steady when it is usable and, over the trailing ``min_duration_s`` (itself
     included), at most ``max_unusable_fraction`` of the segment's samples are unusable (a
-    lost frame must not cost a whole window) and, over the usable ones:
+    lost frame must not cost a whole window: the calibration loop at real time on a loaded
+    2-core machine loses ~7% of the cycles, nearly all singly, and at 0.1 a third of its
+    windows went with them) and, over the usable ones:
 
     * the reference temperature, V_S, P and Q each stay within a band (max - min), and
     * the reference temperature, V_S and T_C each change slowly: the difference of the means
@@ -47,7 +49,7 @@ class SteadyStateCriteria:
     max_joule_band_a2: float = 0.1
     max_heat_exchanger_rate_c_per_s: float = 0.05
     max_peltier_band_w: float = 0.1
-    max_unusable_fraction: float = 0.1
+    max_unusable_fraction: float = 0.2
 
     def __post_init__(self) -> None:
         require_positive(self, vars(self), error=CalibrationError,
