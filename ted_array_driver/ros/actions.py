@@ -35,6 +35,11 @@ from ted_array_driver.ros.messages import duration_of
 #: this long, s: one lost report makes a board stale for a cycle, and a hand controller
 #: wants its goal kept through that.
 ABORT_AFTER_S = 0.5
+#: run_excitation ends when one board has been stale this long, s: a board gone. Shorter
+#: gaps, a loaded host's stall of a few hundred ms among them (every board stale at once,
+#: the boards' watchdog off), cost a 275 s recording under 1% of its samples, which the
+#: identification skips (and counts per segment).
+EXCITATION_STALE_ABORT_S = 2.0
 #: set_tendons feedback goes out when the counts change, at most this often (10 Hz), s.
 FEEDBACK_MIN_INTERVAL_S = 0.1
 
@@ -69,6 +74,24 @@ class Persistence:
         if self._since_s is None:
             self._since_s = now_s
         return now_s - self._since_s >= self.after_s
+
+
+class PerBoard:
+    """Whether a condition has held for ``after_s`` without a break on one board.
+
+    On a loaded machine boards go stale for a cycle each, now one, now another: that is
+    scattered lost samples, which the identification skips, not a board gone.
+    """
+
+    def __init__(self, axes: int, after_s: float = ABORT_AFTER_S) -> None:
+        self._boards = [Persistence(after_s) for _ in range(axes)]
+
+    def update(self, holds: npt.ArrayLike, now_s: float) -> int | None:
+        """Return the first board whose condition has held long enough, else None."""
+        lasting = [a for a, (board, h) in enumerate(zip(self._boards, np.asarray(holds),
+                                                        strict=True))
+                   if board.update(bool(h), now_s)]
+        return lasting[0] if lasting else None
 
 
 def running_core(host: ActionHost, handle: ServerGoalHandle,
@@ -285,7 +308,7 @@ class ExcitationServer:
         with host.lock:
             core.start_excitation(program)
         started = time.monotonic()
-        failing = Persistence()
+        disabled, stale = Persistence(), PerBoard(host.shape.axes, EXCITATION_STALE_ABORT_S)
         host.get_logger().info(f'calibration excitation: {program.duration_s:.0f} s, record '
                                'readings and reference_temperature now')
         while True:
@@ -309,17 +332,18 @@ class ExcitationServer:
                 result.success = True
                 result.message = f'excitation done in {elapsed:.0f} s'
                 return result
-            stale = [a for a in range(host.shape.axes)
-                     if state.board_status[a] == BoardState.STALE]
-            # A board late by one report leaves a few invalid samples, which the
-            # identification skips: only a lasting fault ends the program.
-            if failing.update(not state.enabled or bool(stale), elapsed):
+            # A board late by a few reports leaves invalid samples, which the identification
+            # skips: only a lasting fault ends the program, one board stale throughout
+            # EXCITATION_STALE_ABORT_S or the outputs disabled ABORT_AFTER_S.
+            gone = stale.update(np.asarray(state.board_status) == BoardState.STALE, elapsed)
+            off = disabled.update(not state.enabled, elapsed)
+            if off or gone is not None:
                 with host.lock:
                     core.stop_excitation()
                 handle.abort()
                 result.success = False
-                result.message = ('outputs disabled' if not state.enabled
-                                  else f'board {stale[0]} stale: the recording is incomplete')
+                result.message = ('outputs disabled' if off
+                                  else f'board {gone} stale: the recording is incomplete')
                 return result
             step = max(state.excitation_step, 0)
             handle.publish_feedback(RunExcitation.Feedback(
