@@ -65,6 +65,7 @@ from ted_array_driver.ros.diagnostics import HealthLog, LinkSnapshot, diagnostic
 from ted_array_driver.ros.messages import cycle_messages, goals_of, segment_values, stamp_of
 from ted_array_driver.ros.params import declare_from_specs
 from ted_array_driver.ros.run import StartupError, run
+from ted_array_driver.ros.stamps import CycleStamps
 
 #: Cycle latencies kept for the statistics in /diagnostics.
 LATENCY_WINDOW = 2000
@@ -130,7 +131,7 @@ class DriverNode(LifecycleNode):
         self._last_foreign: can.Message | None = None
         self._foreign_after = -1         # the core's decode_errors when it was rejected
         self._latencies_ms: collections.deque[float] = collections.deque(maxlen=LATENCY_WINDOW)
-        self._frame_id = ''
+        self._frame_id, self.stamps = '', CycleStamps()
 
         self.state_pub = self.create_publisher(ArrayState, 'state', 10)
         self.temperature_pub = self.create_publisher(SegmentTemperatures, 'temperature', 10)
@@ -329,7 +330,7 @@ class DriverNode(LifecycleNode):
                     self._stop.wait(0.5)
                 continue
             msg = link.recv(max(0.0, next_tick - time.monotonic()))
-            now = time.monotonic()
+            now = self.stamps.took(msg)          # time.monotonic(); keeps the receive time
             if msg is not None and (msg.arbitration_id not in known_ids or msg.is_extended_id):
                 self.foreign_ids += 1
                 self._last_foreign = msg
@@ -358,9 +359,10 @@ class DriverNode(LifecycleNode):
                 # wall clock, or sim time under use_sim_time), read back to back: stamps then
                 # follow the cycles' own times.
                 offset_ns = clock.now().nanoseconds - time.monotonic_ns()
+                received = not clock.ros_time_is_active
                 try:
                     for result in results:
-                        self._publish(result.state, offset_ns)
+                        self._publish(result.state, offset_ns, received)
                 except Exception as exc:  # noqa: BLE001 - publishing must not stop control
                     # rclpy's signal handler shuts the context down before shutdown() stops
                     # this thread: publishing then fails, and the boards stay commanded.
@@ -370,12 +372,10 @@ class DriverNode(LifecycleNode):
 
     # -- publishing (on the control thread, once the commands are out) -----------------------
 
-    def _publish(self, s: CycleState, clock_offset_ns: int) -> None:
-        # Stamp: when the cycle's readings were in (the control thread's monotonic clock,
-        # mapped to the node's clock: the wall clock, or sim time under use_sim_time), so that
-        # readings line up with other recordings (the reference thermocouples, the sim's
-        # truth). Never negative: sim time before the first /clock is 0.
-        stamp = stamp_of(max(0, int(s.time_s * 1e9) + clock_offset_ns))
+    def _publish(self, s: CycleState, clock_offset_ns: int, received: bool) -> None:
+        # Stamp (ros/stamps.py): when the kernel took the cycle's newest report (under
+        # use_sim_time when the cycle closed), so that readings line up with other recordings.
+        stamp = stamp_of(self.stamps.stamp_ns(s, clock_offset_ns, received))
         out = cycle_messages(s, self.shape, stamp, self._frame_id)
         self.state_pub.publish(out.state)
         self.temperature_pub.publish(out.temperature)
