@@ -9,11 +9,13 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import rclpy.action
 import setuptools
 from ament_index_python.packages import get_package_prefix
 
@@ -116,6 +118,37 @@ class Proc:
         if self.alive():
             self.popen.kill()
             self.popen.wait()
+
+
+class ActionClient(rclpy.action.ActionClient):
+    """rclpy's ActionClient, safe to call from a thread other than the one that spins it.
+
+    rclpy 7.1 notes a goal, result or cancel request as pending only after it has sent it, with
+    no lock: a response that the spinning thread takes in between is dropped ("Ignoring
+    unexpected goal response. There may be more than one action server") and its future
+    never completes. CI hit it once, in the calibration loop on a loaded machine. Here sending
+    and noting, and handling a response, exclude each other.
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._requests_lock = threading.RLock()
+
+    def send_goal_async(self, *args: Any, **kwargs: Any):
+        with self._requests_lock:
+            return super().send_goal_async(*args, **kwargs)
+
+    def _get_result_async(self, goal_handle):
+        with self._requests_lock:
+            return super()._get_result_async(goal_handle)
+
+    def _cancel_goal_async(self, goal_handle):
+        with self._requests_lock:
+            return super()._cancel_goal_async(goal_handle)
+
+    async def execute(self, taken_data):
+        with self._requests_lock:      # rclpy's execute awaits only the feedback callback
+            return await super().execute(taken_data)
 
 
 def wait_future(future, timeout_s: float = 20.0):

@@ -9,10 +9,9 @@ import time
 import numpy as np
 import pytest
 from rcl_interfaces.msg import ParameterType
-from rclpy.action import ActionClient
 from rclpy.parameter import Parameter
 from std_srvs.srv import SetBool
-from support import DISCOVERY_S, wait_future
+from support import DISCOVERY_S, ActionClient, wait_future
 from ted_array_msgs.action import SetTendons
 from ted_array_msgs.msg import ArrayState, SegmentTemperatures, TendonGoals
 

@@ -21,14 +21,13 @@ import pytest
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 from rcl_interfaces.msg import Log
-from rclpy.action import ActionClient
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from std_srvs.srv import SetBool
-from support import wait_future
+from support import ActionClient, wait_future
 from ted_array_msgs.action import SetTendons
 from ted_array_msgs.msg import ArrayState, TendonGoals
 

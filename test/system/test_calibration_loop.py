@@ -15,8 +15,7 @@ import numpy as np
 import pytest
 import yaml
 from hand import AXES, SystemHand, estimate_error_c
-from rclpy.action import ActionClient
-from support import Proc, executable_path
+from support import ActionClient, Proc, executable_path
 from ted_array_msgs.action import RunExcitation
 from ted_array_msgs.msg import ArrayState
 
