@@ -1,8 +1,9 @@
 """The simulator node: the twelve boards and the array's physics behind a python-can bus.
 
 `ros2 run ted_array_driver sim`. A simulation thread runs :class:`Simulation` one PWM
-period at a time, paced to ``rate_factor`` times real time: it hands the host's frames from
-the bus to the emulated boards and sends their reports. The ROS side publishes the truth
+period at a time, paced to ``rate_factor`` times real time (a lag of more than 40 ms of
+simulated time is let go, not replayed: pacing.py): it hands the host's frames from the bus
+to the emulated boards and sends their reports. The ROS side publishes the truth
 the way the seed's calibration thermocouples gave it (``reference_temperature``) and a
 richer ``truth`` topic, and offers the ``inject_fault`` service.
 
@@ -41,6 +42,7 @@ from ted_array_driver.ros.params import declare_from_specs
 from ted_array_driver.ros.run import run
 from ted_array_sim.firmware import Fault
 from ted_array_sim.link import LinkFaults
+from ted_array_sim.pacing import Pacer
 from ted_array_sim.simulation import Simulation
 
 SIM_PARAMS: tuple[ParamSpec, ...] = (
@@ -140,8 +142,7 @@ class SimNode(Node):
 
     def _run(self) -> None:
         sim = self.sim
-        period = sim.plant.PWM_PERIOD_S
-        wall0 = time.monotonic()
+        pacer = Pacer(self.rate_factor, time.monotonic())
         next_truth = 0.0
         try:
             while not self._stop.is_set():
@@ -166,12 +167,10 @@ class SimNode(Node):
                     except can.CanError as exc:
                         self.get_logger().warn(f'send failed: {exc}',
                                                throttle_duration_sec=1.0)
-                # Pace: simulated time runs rate_factor times faster than the wall clock.
-                ahead = sim_time / self.rate_factor - (time.monotonic() - wall0)
-                if ahead > 0.0:
-                    self._stop.wait(ahead)
-                elif ahead < -1.0:
-                    wall0 += -ahead - period      # far behind (e.g. suspended): do not sprint
+                # Simulated time at rate_factor times the wall clock; a lag let go (pacing.py).
+                wait_s = pacer.wait_s(sim_time, time.monotonic())
+                if wait_s > 0.0:
+                    self._stop.wait(wait_s)
         except Exception as exc:  # noqa: BLE001 - a dead sim thread must be visible
             # On SIGINT/SIGTERM rclpy shuts the context down before shutdown() stops this
             # thread, so a publish can fail in between: that is the shutdown, not an error.

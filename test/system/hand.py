@@ -228,6 +228,11 @@ def segment_temps(msg: ArrayState | SimTruth) -> np.ndarray:
     return np.asarray(values, dtype=np.float64).reshape(AXES, SEGMENTS)
 
 
+def stamp(m: ArrayState | SimTruth) -> float:
+    """A message's header stamp, s."""
+    return m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+
+
 def estimate_error_c(hand: SystemHand, since: float) -> tuple[float, float]:
     """RMS and max |estimate - truth| over the states since ``since``.
 
@@ -238,9 +243,6 @@ def estimate_error_c(hand: SystemHand, since: float) -> tuple[float, float]:
         truths = [m for _, m in hand.seen.truths]
     if not states or len(truths) < 2:
         return math.nan, math.nan
-
-    def stamp(m: ArrayState | SimTruth) -> float:
-        return m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
 
     tt = np.array([stamp(m) for m in truths])
     truth = np.stack([segment_temps(m) for m in truths])

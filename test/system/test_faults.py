@@ -10,7 +10,7 @@ import time
 
 import numpy as np
 import pytest
-from hand import AXES, SEGMENTS, SystemHand, estimate_error_c, segment_temps
+from hand import AXES, SEGMENTS, SystemHand, estimate_error_c, segment_temps, stamp
 from ted_array_msgs.msg import ArrayState
 from ted_array_msgs.srv import InjectFault
 
@@ -64,10 +64,14 @@ def test_a_killed_driver_leaves_every_output_off_within_100_ms_and_a_restart_res
 
 def test_killed_boards_go_stale_and_come_back_without_restarting_the_driver(hand) -> None:
     killed_at = hand.kill(hand.sim)
-    state = hand.wait_state(
-        lambda s: all(b == ArrayState.BOARD_STALE for b in s.board_status), 5.0, 'stale')
+
+    def all_stale(s: ArrayState) -> bool:
+        return all(b == ArrayState.BOARD_STALE for b in s.board_status)
+
+    state = hand.wait_state(all_stale, 5.0, 'stale')
     assert not any(state.duty)
-    stale_at = time.time()
+    # When the driver said so (its stamp), not when this probe got to it on a loaded machine.
+    stale_at = min(stamp(s) for s in hand.states_since(killed_at) if all_stale(s))
     assert stale_at - killed_at < 1.0
     hand.start_sim()
     hand.wait_state(lambda s: all(b == ArrayState.BOARD_OK for b in s.board_status),
