@@ -207,6 +207,45 @@ def test_after_a_board_was_silent_for_a_second_its_estimates_resume_from_the_mod
     assert (-errors[heating]).max() < 10.0
 
 
+# The bounds README documents ("Faults and safety"), in simulated time: one clock, so that
+# the figure is the link's and the estimator's, not how a loaded machine scheduled the sim
+# and the driver (test/system/test_faults.py runs the same cases over a real bus between
+# real processes). Measured: RMS 0.31-0.35 degC in each case, 0.35 without faults.
+@pytest.mark.parametrize('faults, rms_bound_c', [
+    (LinkFaults(drop=0.01), 1.0),
+    (LinkFaults(drop=0.10), 1.2),
+    (LinkFaults(duplicate=0.05), 1.0),
+    (LinkFaults(reorder=0.05), 1.0),
+    (LinkFaults(latency_s=0.015), 1.0),
+])
+def test_a_lossy_link_keeps_the_estimates_within_the_documented_bounds(
+        faults, rms_bound_c) -> None:
+    loop = Loopback(params=Calibration.load(CALIBRATION).params, seed=1, link_faults=faults)
+    loop.keep_states = False
+    errors: list[np.ndarray] = []
+
+    def record(lp: Loopback, state: CycleState) -> None:
+        if state.time_s >= 2.5:          # from 2 s after the goals, as the system test
+            errors.append(state.temperature_c - lp.sim.plant.sma_temp_c)
+
+    loop.run(0.5)
+    loop.driver.set_goals(np.arange(12), [2, 4, 6, 8, 1, 3, 5, 7, 2, 4, 6, 8])
+    loop.run(12.0, record)
+    err = np.stack(errors)
+    assert len(errors) >= 0.9 * 10.0 * loop.config.estimation_rate_hz
+    assert np.isfinite(err).mean() > 0.95
+    err = err[np.isfinite(err)]
+    assert np.sqrt(np.mean(err ** 2)) <= rms_bound_c
+    # The faults were there, and the driver counted what it could see of them.
+    link, counts = loop.sim.link, loop.driver.assembler.counts()
+    assert (link.dropped > 0) == (faults.drop > 0) and (link.reordered > 0) == (faults.reorder > 0)
+    assert (link.duplicated > 0) == (faults.duplicate > 0)
+    if faults.drop:
+        assert counts.abandoned.sum() + counts.gaps.sum() > 0
+    if faults.duplicate:
+        assert counts.duplicates.sum() > 0
+
+
 def test_with_a_tenth_of_the_board_frames_lost_the_estimates_stay_close_and_safe() -> None:
     loop = Loopback(params=Calibration.load(CALIBRATION).params, seed=1,
                     link_faults=LinkFaults(drop=0.1))
