@@ -228,6 +228,16 @@ def segment_temps(msg: ArrayState | SimTruth) -> np.ndarray:
     return np.asarray(values, dtype=np.float64).reshape(AXES, SEGMENTS)
 
 
+#: degC RMS of the estimates against the sim's truth that a test over real processes holds:
+#: an estimate that tracks (5% of the 40-100 degC the segments work over), not the
+#: estimator's accuracy. The sim, the driver and the probe share 2 cores; a process
+#: descheduled for a few hundred ms disturbs the loop for real (a late control, a paused
+#: plant), and the comparison goes by stamps taken in two processes: fresh-clone runs on a
+#: loaded machine read 1.2-3.1 degC where the same estimator reads 0.3 in simulated time.
+#: Accuracy is held in simulated time (ted_array_sim.loopback: one clock).
+LIVE_RMS_BOUND_C = 3.0
+
+
 def stamp(m: ArrayState | SimTruth) -> float:
     """A message's header stamp, s."""
     return m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec

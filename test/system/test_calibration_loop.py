@@ -2,8 +2,10 @@
 
 sim (per-segment spread) + driver with the seed's default parameters; the driver's
 run_excitation action plays the program while `record` writes readings and the sim's
-reference thermocouples to a bag; `calibrate` fits the bag; the driver restarted with the
-calibration estimates clearly better than with the defaults.
+reference thermocouples to a bag; `calibrate` fits the bag. The calibration estimates
+clearly better than the defaults on the sim's plant, judged in simulated time (the loopback
+of the same seed: one clock, so that the figure is the calibration's, not how a loaded
+machine scheduled the processes); the driver restarted with it runs and tracks the truth.
 """
 
 from __future__ import annotations
@@ -14,13 +16,16 @@ import time
 import numpy as np
 import pytest
 import yaml
-from hand import AXES, SystemHand, estimate_error_c
+from hand import AXES, LIVE_RMS_BOUND_C, SystemHand, estimate_error_c
 from support import ActionClient, Proc, executable_path
 from ted_array_msgs.action import RunExcitation
 from ted_array_msgs.msg import ArrayState
 
 from ted_array_driver.core.calibration_file import Calibration
+from ted_array_driver.core.estimation import EstimatorParams
 from ted_array_driver.io.bags import read_messages
+from ted_array_sim.experiments import calibration_loop as ex
+from ted_array_sim.loopback import Loopback
 
 pytestmark = pytest.mark.system
 
@@ -29,8 +34,18 @@ pytestmark = pytest.mark.system
 #: with reports missing and the excitation's plateaus are lost (calibrate refused 57 of 96
 #: segments so). The calibrate tool's time base is the driver's cycle counter either way.
 RATE_FACTOR = 1.0
-#: degC RMS of the calibrated estimates against the truth (see the assertion).
-FITTED_RMS_BOUND_C = 1.5
+#: The sim's seed: its plant's per-segment spread, which the loopback evaluation shares.
+SIM_SEED = 5
+#: degC RMS of the calibrated estimates against the truth, goals cycling in simulated time
+#: (measured 0.78, the seed defaults 2.54).
+FITTED_RMS_BOUND_C = 1.2
+
+
+def loopback_rms(params: EstimatorParams | None, seconds: float = 12.0) -> float:
+    """Estimate RMS against the truth, goals cycling, on the sim's plant in simulated time."""
+    loop = Loopback(params=params, seed=SIM_SEED)
+    loop.keep_states = False
+    return ex.estimate_errors(ex.cycle_goals(loop, seconds, seed=1)).rms_c
 
 
 def cycle_goals_rms(hand: SystemHand, seconds: float, seed: int) -> tuple[float, float]:
@@ -66,17 +81,15 @@ def run_excitation(hand: SystemHand, plateau_s: float) -> RunExcitation.Result:
 
 @pytest.mark.timeout(900)   # the excitation alone is 275 s at real time
 def test_excite_record_calibrate_deploy_makes_the_estimates_clearly_better(tmp_path) -> None:
-    sim = {'seed': 5, 'rate_factor': RATE_FACTOR, 'truth_rate_hz': 50.0}
-    # The sim and the driver at nice -5 (SystemHand): the estimates are compared with the
-    # truth by stamps, and a driver descheduled behind the recorder or the probe stamps late.
+    sim = {'seed': SIM_SEED, 'rate_factor': RATE_FACTOR, 'truth_rate_hz': 50.0}
+    # The sim and the driver at nice -5 (SystemHand): a driver descheduled behind the
+    # recorder or the probe loses samples of the excitation.
     hand = SystemHand(driver={'calibration_file': "''"}, sim=sim, priority=True)
     bag = tmp_path / 'excitation'
     output = tmp_path / 'hand.yaml'
     recorder = None
     try:
         hand.start()
-        default_rms, _ = cycle_goals_rms(hand, 12.0, seed=1)
-        hand.set_goals(list(range(AXES)), [0] * AXES)
         recorder = Proc.executable('record', '-o', str(bag), 'readings', 'reference_temperature')
         time.sleep(2.0)
         result = run_excitation(hand, plateau_s=0.0)   # the default program
@@ -105,14 +118,16 @@ def test_excite_record_calibrate_deploy_makes_the_estimates_clearly_better(tmp_p
         if recorder is not None and recorder.alive():       # a failed excitation
             recorder.stop(signal.SIGINT, timeout_s=30.0)
         hand.close()
-    print(f'\nestimate RMS against the sim truth: seed defaults {default_rms:.2f} degC, '
-          f'calibrated {fitted_rms:.2f} degC'
+    calibrated_c, defaults_c = loopback_rms(calibration.params), loopback_rms(None)
+    print(f'\nestimate RMS against the sim truth in simulated time: seed defaults '
+          f'{defaults_c:.2f} degC, calibrated {calibrated_c:.2f} degC; live, calibrated: '
+          f'{fitted_rms:.2f} degC'
           f'{"" if hand.prioritised else " (sim and driver at normal priority)"}')
-    # Clearly better. The bound on the fitted RMS is loose: the comparison with the truth
-    # goes by stamps taken in two processes, and on today's 2-core CI machines the same run
-    # gives 0.77-1.20 degC (0.95 on the machine the bound of 1.0 was first set on).
-    assert fitted_rms <= FITTED_RMS_BOUND_C
-    assert fitted_rms < 0.75 * default_rms
+    # Clearly better, on the plant the bag came from.
+    assert calibrated_c <= FITTED_RMS_BOUND_C
+    assert calibrated_c < 0.5 * defaults_c
+    # Deployed: the restarted driver runs on it and tracks the truth.
+    assert fitted_rms <= LIVE_RMS_BOUND_C
     # The bag holds what the calibration was made from.
     topics = {m.topic for m in read_messages(bag, ['readings', 'reference_temperature'])}
     assert topics == {'/readings', '/reference_temperature'}

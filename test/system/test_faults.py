@@ -10,7 +10,15 @@ import time
 
 import numpy as np
 import pytest
-from hand import AXES, SEGMENTS, SystemHand, estimate_error_c, segment_temps, stamp
+from hand import (
+    AXES,
+    LIVE_RMS_BOUND_C,
+    SEGMENTS,
+    SystemHand,
+    estimate_error_c,
+    segment_temps,
+    stamp,
+)
 from ted_array_msgs.msg import ArrayState
 from ted_array_msgs.srv import InjectFault
 
@@ -119,15 +127,8 @@ def test_a_broken_channel_is_flagged_turned_off_and_its_goal_unreachable(hand, f
 
 
 # Over a real bus between real processes: the link's faults are counted and the estimates
-# stay close. The documented bounds (README, "Faults and safety") are held in simulated time
-# (test/unit/test_driver.py, deterministic): here the sim, the driver and this probe share 2
-# cores, and a process descheduled for a few hundred ms disturbs the loop for real (a late
-# control, a paused plant), which fresh-clone runs on a loaded machine read as RMS 1.2-3.1
-# degC in one or three of these cases (0.1-0.3 otherwise). 3 degC is 5% of the 40-100 degC
-# the segments work over: an estimate that tracks, not the estimator's accuracy.
-LIVE_RMS_BOUND_C = 3.0
-
-
+# stay close (hand.LIVE_RMS_BOUND_C). The documented bounds (README, "Faults and safety") are
+# held in simulated time (test/unit/test_driver.py, deterministic).
 @pytest.mark.parametrize('sim_params', [
     {'drop_probability': 0.01}, {'drop_probability': 0.10}, {'duplicate_probability': 0.05},
     {'reorder_probability': 0.05}, {'latency_s': 0.015}])
