@@ -234,7 +234,9 @@ def segment_temps(msg: ArrayState | SimTruth) -> np.ndarray:
 #: descheduled for a few hundred ms disturbs the loop for real (a late control, a paused
 #: plant), and the comparison goes by stamps taken in two processes: fresh-clone runs on a
 #: loaded machine read 1.2-3.1 degC where the same estimator reads 0.3 in simulated time.
-#: Accuracy is held in simulated time (ted_array_sim.loopback: one clock).
+#: A driver restarted on a warm array starts from the static estimate (eq. 5), off out of
+#: equilibrium: the calibration loop's first seconds after the restart read 1.7-2.0 where
+#: a fresh start reads 0.6. Accuracy is held in simulated time (ted_array_sim.loopback).
 LIVE_RMS_BOUND_C = 3.0
 
 
