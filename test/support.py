@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import rclpy.action
+import rclpy.node
 import setuptools
 from ament_index_python.packages import get_package_prefix
 
@@ -149,6 +150,22 @@ class ActionClient(rclpy.action.ActionClient):
     async def execute(self, taken_data):
         with self._requests_lock:      # rclpy's execute awaits only the feedback callback
             return await super().execute(taken_data)
+
+
+def destroy_node(node: rclpy.node.Node) -> None:
+    """Destroy ``node`` and the action clients on it, so that its DDS participant goes now.
+
+    rclpy's destroy_node leaves waitables (action clients) to the garbage collector, and
+    they hold the rcl node, so the context's participant outlived its test and went when
+    the collector ran, during a later test. Fast DDS 2.14 can deadlock destroying a
+    participant while another participant in the process is in discovery (its
+    set_listener spins on a callback that waits for a lock it holds): a fresh-clone run
+    hung for good in test_lifecycle with six participants alive.
+    """
+    for waitable in list(node.waitables):
+        if isinstance(waitable, rclpy.action.ActionClient):
+            waitable.destroy()
+    node.destroy_node()
 
 
 def wait_future(future, timeout_s: float = 20.0):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import threading
 import time
 import uuid
@@ -13,6 +14,7 @@ from rclpy.context import Context
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from support import destroy_node
 from ted_array_msgs.msg import ArrayState
 
 from ted_array_driver.io.can_link import BusFactory, open_bus
@@ -26,6 +28,12 @@ class Hand:
 
     def __init__(self, context: Context, driver_params: dict[str, Any],
                  sim_params: dict[str, Any] | None, bus_factory: BusFactory = open_bus) -> None:
+        # As the driver's main does (settle_memory): what is alive now is exempt from the
+        # collector until the context's teardown. This process holds pytest, every test
+        # module and what earlier tests left; a full collection scanning all of it stopped
+        # the sim and the driver together for 80-140 ms. Before the sim starts sending.
+        gc.collect()
+        gc.freeze()
         self.channel = f'node_test_{uuid.uuid4().hex[:8]}'
         common = {'can_interface': 'virtual', 'can_channel': self.channel}
         self.sim = None if sim_params is None else SimNode(
@@ -68,7 +76,7 @@ class Hand:
             if node is not None:
                 node.shutdown()
                 node.destroy_node()
-        self.probe.destroy_node()
+        destroy_node(self.probe)
 
 
 @pytest.fixture

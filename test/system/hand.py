@@ -25,7 +25,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from support import REPO, Proc
+from support import REPO, Proc, destroy_node
 from ted_array_msgs.msg import ArrayState, SimTruth, TendonGoals
 from ted_array_msgs.srv import InjectFault
 
@@ -218,7 +218,7 @@ class SystemHand:
                 self.finished.append(proc.stop(signal.SIGINT))
         self._stop.set()
         self._spinner.join(timeout=5.0)
-        self.node.destroy_node()
+        destroy_node(self.node)
         self.executor.shutdown(timeout_sec=1.0)
         self.context.try_shutdown()
 
