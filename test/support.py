@@ -157,10 +157,12 @@ def destroy_node(node: rclpy.node.Node) -> None:
 
     rclpy's destroy_node leaves waitables (action clients) to the garbage collector, and
     they hold the rcl node, so the context's participant outlived its test and went when
-    the collector ran, during a later test. Fast DDS 2.14 can deadlock destroying a
-    participant while another participant in the process is in discovery (its
-    set_listener spins on a callback that waits for a lock it holds): a fresh-clone run
-    hung for good in test_lifecycle with six participants alive.
+    the collector ran, during a later test. Fast DDS 2.14 can hang destroying a participant
+    while another in the process delivers it discovery data: a fresh-clone run stopped for
+    good in test_lifecycle, six participants alive, the main thread spinning in
+    DomainParticipant::set_listener (rmw's destroy_participant) while another participant's
+    thread waited on a lock inside the dying one's listener (eProsima/Fast-DDS#6513 is
+    that busy wait).
     """
     for waitable in list(node.waitables):
         if isinstance(waitable, rclpy.action.ActionClient):
