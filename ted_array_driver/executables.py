@@ -13,7 +13,8 @@ An interrupt during the imports does not always arrive as KeyboardInterrupt: rai
 an extension module's initialisation, it comes out as that module's ImportError
 ('initialization failed', pybind11's wrapping, e.g. rclpy's _rclpy_pybind11). So the imports
 run under a handler that notes the SIGINT before raising, and any failure after one is the
-SIGINT's (test_sim_shutdown.py caught it: 1 of 250 starts exited 1 with that traceback).
+SIGINT's (test/system/test_sim_shutdown.py caught it: about 1 start in 300 exited 1 with
+that traceback).
 """
 
 from __future__ import annotations
