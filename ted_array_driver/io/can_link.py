@@ -136,6 +136,10 @@ class CanLink:
         self._failed_reads = 0
         self._backoff_s = 0.0            # 0 until a reopen; reset by a successful send
         self._next_reopen_s = 0.0
+        # When the last send batch or read failed (monotonic, s): a reopen waits for a
+        # failure at or after its back-off time, so that a bus that has come back
+        # meanwhile is found working by its next send instead of reopened.
+        self._failed_at_s = -math.inf
 
     @property
     def is_open(self) -> bool:
@@ -179,6 +183,7 @@ class CanLink:
                         self._warn(f'CAN send failed: {exc}{self._send_log.take_suppressed()}')
         if failed:
             self._failed_sends += 1
+            self._failed_at_s = time.monotonic()
         else:
             self._failed_sends = 0
             self._backoff_s = 0.0
@@ -209,6 +214,7 @@ class CanLink:
             if log:
                 self._warn(f'CAN receive failed: {exc}{self._receive_log.take_suppressed()}')
             self._failed_reads += 1
+            self._failed_at_s = time.monotonic()
             time.sleep(0.01)
             return None
 
@@ -219,7 +225,9 @@ class CanLink:
         recovery) reopens come less and less often, from REOPEN_BACKOFF_MIN_S to _MAX_S.
         """
         failing = max(self._failed_sends, self._failed_reads) >= REOPEN_AFTER_FAILURES
-        if self.bus is not None and not (failing and now_s >= self._next_reopen_s):
+        due = failing and now_s >= self._next_reopen_s and (
+            self._failed_at_s >= self._next_reopen_s)
+        if self.bus is not None and not due:
             return False
         self._error('CAN bus keeps failing: closing and opening it again')
         self._failed_sends = self._failed_reads = 0
