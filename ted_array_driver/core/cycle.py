@@ -89,6 +89,12 @@ def _mask_table() -> npt.NDArray[np.uint8]:
 
 
 _FAULT_OF_MASK = _mask_table()
+_NAN_ROW = (math.nan,) * SEGMENTS_PER_AXIS
+# The flags as plain ints: an IntFlag's & and | build enum members, ~4 us each, 12 boards
+# at every cycle and heartbeat.
+_WATCHDOG_TRIPPED = int(BoardFlag.WATCHDOG_TRIPPED)
+_DISABLED = int(BoardFlag.DISABLED)
+_NO_MASKS = (0, 0, 0)
 
 
 class ArrayDriver:
@@ -174,11 +180,9 @@ class ArrayDriver:
         self._have = np.zeros(axes, dtype=bool)
         self._sub_started_s = math.inf
         self._sub_time_s = now_s
-        self._seebeck = self.shape.full(math.nan)
-        self._current = self.shape.full(math.nan)
-        self._duty_applied = self.shape.full(math.nan)
-        self._report_valid = np.zeros(shape, dtype=bool)
-        self._seebeck_ok = np.zeros(shape, dtype=bool)
+        # The reports of the sub-cycle, one per board (None: none yet); they become arrays
+        # once, when it closes (12 small numpy writes per report cost more than the rest).
+        self._reports: list[BoardReport | None] = [None] * axes
         self._channel_fault = np.zeros(shape, dtype=np.uint8)
         self._prev_seebeck = self.shape.full(math.nan)
         self._same_count = np.zeros(shape, dtype=np.int64)
@@ -305,7 +309,7 @@ class ArrayDriver:
         if self.enabled:
             for a, status in enumerate(self.last_status):
                 if (status is None or self.stale[a]
-                        or not status.flags & (BoardFlag.DISABLED | BoardFlag.WATCHDOG_TRIPPED)
+                        or not int(status.flags) & (_DISABLED | _WATCHDOG_TRIPPED)
                         or now_s - self._rearm_s[a] < REARM_INTERVAL_S):
                     continue
                 self._rearm_s[a] = now_s
@@ -326,7 +330,8 @@ class ArrayDriver:
             return
         if isinstance(frame, (BoardStatus, SeebeckFrame, DriveFrame, BoardReport)):
             # Reports that lost frames first, so that they keep their place before the next.
-            self._take_partial_reports(now_s)
+            if now_s - self.assembler.oldest_start_s >= self._partial_age_s:
+                self._take_partial_reports(now_s)
             report = self.assembler.feed(frame, now_s)
         else:
             self.counters.foreign_frames += 1   # another host's frame on our bus
@@ -361,20 +366,7 @@ class ArrayDriver:
         if a == self.config.heat_exchanger_board and math.isfinite(status.heat_exchanger_c):
             self._hx_c = status.heat_exchanger_c
             self._hx_s = now_s
-        self._seebeck[a] = report.seebeck_v
-        self._current[a] = report.current_a
-        self._duty_applied[a] = report.duty
-        self._channel_fault[a] = (
-            _FAULT_OF_MASK[status.saturated_mask, 0] | _FAULT_OF_MASK[status.open_mask, 1]
-            | _FAULT_OF_MASK[status.overcurrent_mask, 2])
-        # A TED's reading needs its Seebeck and its DRIVE frame (a partial report has NaN
-        # where a frame is missing; the applied duty of a whole report is never NaN). An
-        # open or over-current channel's V_S is still a reading: its estimate goes on
-        # (flagged by its fault bits, which keep it out of control). A window with samples
-        # at an ADC rail is not: its mean is of the samples off the rail only, biased.
-        self._seebeck_ok[a] = (np.isfinite(self._seebeck[a])
-                               & ((self._channel_fault[a] & SegmentFault.SATURATED) == 0))
-        self._report_valid[a] = self._seebeck_ok[a] & np.isfinite(self._duty_applied[a])
+        self._reports[a] = report
         if not self._have.any():
             self._sub_started_s = now_s
             self._sub_time_s = now_s
@@ -389,30 +381,41 @@ class ArrayDriver:
         # reports belongs to it, however little.
         for report, time_s in self.assembler.flush(now_s, 0.0, ~self._have):
             self._store_report(report, time_s)
-        missing = ~self._have
-        for arr in (self._seebeck, self._current, self._duty_applied):
-            arr[missing] = math.nan
-        self._report_valid[missing] = False
-        self._seebeck_ok[missing] = False
-        self._channel_fault[missing] = 0
+        reports = self._reports
+        nan = _NAN_ROW
+        seebeck_v = np.array([nan if r is None else r.seebeck_v for r in reports])
+        current_a = np.array([nan if r is None else r.current_a for r in reports])
+        duty = np.array([nan if r is None else r.duty for r in reports])
+        masks = np.array([_NO_MASKS if r is None else (
+            r.status.saturated_mask, r.status.open_mask, r.status.overcurrent_mask)
+            for r in reports], dtype=np.intp)
+        self._reports = [None] * len(reports)
+        self._channel_fault = (_FAULT_OF_MASK[masks[:, 0], 0] | _FAULT_OF_MASK[masks[:, 1], 1]
+                               | _FAULT_OF_MASK[masks[:, 2], 2])
+        # A TED's reading needs its Seebeck and its DRIVE frame (a partial report has NaN
+        # where a frame is missing; the applied duty of a whole report is never NaN). An
+        # open or over-current channel's V_S is still a reading: its estimate goes on
+        # (flagged by its fault bits, which keep it out of control). A window with samples
+        # at an ADC rail is not: its mean is of the samples off the rail only, biased.
+        seebeck_ok = (np.isfinite(seebeck_v)
+                      & ((self._channel_fault & SegmentFault.SATURATED) == 0))
+        valid = seebeck_ok & np.isfinite(duty)
         # Stuck channels: the same Seebeck reading, bit for bit, report after report.
-        same = self._have[:, None] & (self._seebeck == self._prev_seebeck)
+        have = self._have[:, None]
+        same = have & (seebeck_v == self._prev_seebeck)
         self._same_count = np.where(same, self._same_count + 1, 0)
-        np.copyto(self._prev_seebeck, self._seebeck, where=self._have[:, None])
-        valid = self._report_valid.copy()
+        np.copyto(self._prev_seebeck, seebeck_v, where=have)
         with np.errstate(invalid='ignore'):
             # The Peltier work Q = i duty V_S (W) the TED does against its Seebeck EMF.
-            peltier = self._current * self._duty_applied * self._seebeck
+            peltier = current_a * duty * seebeck_v
         if self.decimator is None:
             with np.errstate(invalid='ignore'):
-                joule = self._current * self._current * np.abs(self._duty_applied)
+                joule = current_a * current_a * np.abs(duty)
             self._ready.append(Readings(
-                self._sub_time_s, self._seebeck.copy(), joule, peltier,
-                self._duty_applied.copy(), self._current.copy(), valid,
-                self._seebeck_ok.copy()))
+                self._sub_time_s, seebeck_v, joule, peltier, duty, current_a, valid,
+                seebeck_ok))
         else:
-            window = self.decimator.push(self._seebeck, self._current, self._duty_applied,
-                                         valid)
+            window = self.decimator.push(seebeck_v, current_a, duty, valid)
             if window is not None:
                 with np.errstate(invalid='ignore', divide='ignore'):
                     current = np.sqrt(window.joule_a2 / np.abs(window.duty))
@@ -583,8 +586,8 @@ class ArrayDriver:
         for a, status in enumerate(self.last_status):
             if self.stale[a] or status is None:
                 states[a] = BoardState.STALE
-            elif status.flags & BoardFlag.WATCHDOG_TRIPPED:
+            elif int(status.flags) & _WATCHDOG_TRIPPED:
                 states[a] = BoardState.FAULT
-            elif status.flags & BoardFlag.DISABLED or not self.enabled:
+            elif int(status.flags) & _DISABLED or not self.enabled:
                 states[a] = BoardState.DISABLED
         return states

@@ -120,6 +120,11 @@ class ReportAssembler:
         self._boards = [_Board() for _ in range(self.axes)]
         self._oldest_s = math.inf
 
+    @property
+    def oldest_start_s(self) -> float:
+        """A time no report in progress started before (inf: none): flush's fast exit."""
+        return self._oldest_s
+
     def counts(self) -> AssemblerCounts:
         """Return the per-board counters since construction or :meth:`reset`."""
         b = self._boards
