@@ -2,9 +2,10 @@
 
 The run of test/system/test_soak.py (test/system/soak.py), measured instead of asserted:
 
-- soak_missed_cycles: control cycles due (elapsed x 50 Hz, from the states' stamps) that
-  the driver's cycle counter did not advance by (0 if it advanced by more: a cycle closed
-  at its deadline and its late reports ran as one more);
+- soak_missed_cycles: control cycles due (elapsed x 50 Hz, elapsed on the sim's clock
+  over the states' window: the boards' pace) that the driver's cycle counter did not
+  advance by (0 if it advanced by more: a cycle closed at its deadline and its late
+  reports ran as one more);
 - soak_late_cycles: cycles closed at the deadline with a board's report missing;
 - soak_states_not_ok: states with a board not ok (stale, fault, disabled);
 - soak_rss_growth_mb: the driver's VmRSS, largest after the warm-up minus its value at

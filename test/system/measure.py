@@ -156,7 +156,8 @@ def stamp_s(state: ArrayState) -> float:
 class Cycles:
     """Control cycles over a window of received states.
 
-    due: elapsed time (between the first and the last state's stamps) x 50 Hz. run: the
+    due: elapsed time (between the first and the last state's stamps, or on the boards'
+    clock over the same window, where given: see soak.py) x 50 Hz. run: the
     driver's cycle counter advance. missed: due - run (negative: more cycles than due, e.g.
     a cycle closed early and its late boards' reports run as one more). published: states
     received in the window, gaps: cycle numbers within the range the probe never received.
@@ -177,11 +178,16 @@ class Cycles:
         return self.missed / self.due if self.due else 0.0
 
 
-def cycles(seen: Sequence[tuple[int, float]]) -> Cycles:
-    """Account the cycles of ``seen``: (cycle, stamp_s) of each state received, in order."""
+def cycles(seen: Sequence[tuple[int, float]], elapsed_s: float | None = None) -> Cycles:
+    """Account the cycles of ``seen``: (cycle, stamp_s) of each state received, in order.
+
+    elapsed_s: the window's length on the clock that makes cycles due (default: between
+    the first and the last stamp).
+    """
     if len(seen) < 2:
         return Cycles(0.0, 0.0, 0, len(seen), 0)
     (first, t0), (last, t1) = seen[0], seen[-1]
+    elapsed_s = t1 - t0 if elapsed_s is None else elapsed_s
     run = last - first
-    return Cycles(t1 - t0, (t1 - t0) * CYCLE_HZ, run, len(seen),
+    return Cycles(elapsed_s, elapsed_s * CYCLE_HZ, run, len(seen),
                   run + 1 - len({c for c, _ in seen}))

@@ -52,6 +52,7 @@ class LightHand(SystemHand):
 
     def __init__(self, **kwargs: Any) -> None:
         self.summaries: list[Seen] = []
+        self.sim_times: list[tuple[float, float]] = []    # every truth's (stamp, sim time)
         super().__init__(**kwargs)
 
     def _on_state(self, msg: ArrayState) -> None:
@@ -67,6 +68,7 @@ class LightHand(SystemHand):
 
     def _on_truth(self, msg: SimTruth) -> None:
         with self._lock:
+            self.sim_times.append((stamp_s(msg), msg.sim_time_s))
             truths = self.seen.truths
             truths.append((time.time(), msg))
             if len(truths) > 5 * KEEP:
@@ -75,6 +77,17 @@ class LightHand(SystemHand):
     def summaries_between(self, t0: float, t1: float) -> list[Seen]:
         with self._lock:
             return [s for s in self.summaries if t0 <= s.stamp_s <= t1]
+
+    def sim_elapsed_s(self, summaries: list[Seen]) -> float | None:
+        """Simulated time between the first and the last of ``summaries`` (their stamps
+        mapped through the truths' wall stamps and sim times), None without two truths."""
+        with self._lock:
+            anchors = np.array(self.sim_times)
+        if len(anchors) < 2 or len(summaries) < 2:
+            return None
+        t0, t1 = np.interp([summaries[0].stamp_s, summaries[-1].stamp_s],
+                           anchors[:, 0], anchors[:, 1])
+        return float(t1 - t0)
 
 
 @dataclass(frozen=True)
@@ -184,7 +197,18 @@ def run_soak(duration_s: float, bag: Path, warmup_s: float = WARMUP_S,
         summaries = hand.summaries_between(started, ended)
         if hand.driver is not None and hand.driver.alive():
             driver_finished = hand.driver.stop(signal.SIGINT)
-        cycle_account = cycles([(s.cycle, s.stamp_s) for s in summaries])
+        # Cycles are due at the boards' pace: the sim's, which stands for them. A pause of
+        # the whole machine (fresh29: the VM stopped 6.6 s for a snapshot, the kernel's
+        # "crng reseeded due to virtual machine fork" at that second) made none due, nor
+        # does a sim descheduled and letting the time go (pacing.py); the driver stalled
+        # while the sim runs still misses them, and its boards go stale.
+        sim_s = hand.sim_elapsed_s(summaries)
+        cycle_account = cycles([(s.cycle, s.stamp_s) for s in summaries], sim_s)
+        if sim_s is not None and cycle_account.elapsed_s < 0.98 * (
+                summaries[-1].stamp_s - summaries[0].stamp_s):
+            notes.append(f'the sim ran {sim_s:.1f} s of the '
+                         f'{summaries[-1].stamp_s - summaries[0].stamp_s:.1f} s: cycles '
+                         f'due counted on its clock')
         return SoakResult(
             duration_s=ended - started, cycles=cycle_account,
             late_cycles=int(diag1['late_cycles']) - int(diag0['late_cycles']),

@@ -30,7 +30,8 @@ from soak import recorder_counts, run_soak
 pytestmark = pytest.mark.system
 
 SOAK_S = float(os.environ.get('TED_SOAK_S', '60'))
-#: Cycles that may be missing (elapsed x 50 Hz minus the counter's advance), per cycle due.
+#: Cycles that may be missing (elapsed on the sim's clock x 50 Hz minus the counter's
+#: advance), per cycle due.
 MISSED_BUDGET = 0.01
 #: Cycles closed at the deadline with a board's report missing, per cycle run: a bound for a
 #: cycle that closes late as a rule (a report that never completes is ~100%), not for the
@@ -54,7 +55,9 @@ def test_a_soak_keeps_every_cycle_on_time_memory_flat_and_the_bag_complete(tmp_p
     assert result.recorder.returncode == 0, result.recorder.stderr
     assert result.driver is not None and result.driver.returncode == 0, result.driver
     c = result.cycles
-    assert c.due >= 0.9 * 50.0 * SOAK_S
+    # The boards ran most of it (cycles are due on their clock: a pause of the whole
+    # machine makes none due).
+    assert c.due >= 0.5 * 50.0 * SOAK_S, c
     assert c.missed <= MISSED_BUDGET * c.due, c
     assert result.late_cycles <= LATE_BUDGET * c.run, result.late_cycles
     assert result.states_not_ok <= NOT_OK_BUDGET * c.published, result.states_not_ok
