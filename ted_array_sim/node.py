@@ -27,9 +27,11 @@ import can
 import numpy as np
 from builtin_interfaces.msg import Time
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import ROSClock
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.time import Time as RosTime
 from rosgraph_msgs.msg import Clock
 from ted_array_msgs.msg import SegmentTemperatures, SimTruth
 from ted_array_msgs.srv import InjectFault
@@ -125,6 +127,9 @@ class SimNode(Node):
                 SegmentTemperatures, 'reference_temperature', 10)
             self.truth_pub = self.create_publisher(SimTruth, 'truth', 10)
             self.clock_pub = self.create_publisher(Clock, '/clock', CLOCK_QOS)
+            # The sim is the clock: under use_sim_time it sets its own every period and does
+            # not listen to its /clock (200 wake-ups of the executor per simulated second).
+            self._time_source.detach_node()
             self.create_service(InjectFault, 'inject_fault', self._on_inject_fault)
             self.add_on_set_parameters_callback(self._validate_parameters)
             self.add_post_set_parameters_callback(self._apply_parameters)
@@ -143,6 +148,8 @@ class SimNode(Node):
     def _run(self) -> None:
         sim = self.sim
         pacer = Pacer(self.rate_factor, time.monotonic())
+        clock = self.get_clock()
+        assert isinstance(clock, ROSClock)
         next_truth = 0.0
         try:
             while not self._stop.is_set():
@@ -157,7 +164,10 @@ class SimNode(Node):
                     sim_time = sim.time_s
                     # Before the period's frames: a node stamping a report on arrival reads
                     # the time of the period that sent it.
-                    self.clock_pub.publish(Clock(clock=time_msg(sim_time)))
+                    now_msg = time_msg(sim_time)
+                    self.clock_pub.publish(Clock(clock=now_msg))
+                    if clock.ros_time_is_active:
+                        clock.set_ros_time_override(RosTime.from_msg(now_msg))
                     if sim_time >= next_truth:
                         next_truth += self._truth_period_s
                         self._publish_truth()

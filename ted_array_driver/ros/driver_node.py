@@ -15,13 +15,11 @@ comes up controlling as an unmanaged node would. Two threads while configured:
 
 * the control thread owns the bus (:class:`ted_array_driver.io.can_link.CanLink`): it
   receives every frame, feeds the core, sends a cycle's duty commands the moment its last
-  report is in (plus the heartbeat every 20 ms), and then publishes the cycle's messages;
-  the latency from readings to commands is not at the mercy of the executor, and a cycle
-  costs the executor nothing (handing each cycle over through a guard condition cost the
-  executor's wait-set and task machinery ~15% of a core on this machine);
+  report is in (plus the heartbeat every 20 ms), then publishes the cycle's messages: a
+  cycle costs the executor nothing (handing each over through a guard condition cost its
+  wait-set and task machinery ~15% of a core), nor does /clock (ros/clock_feed.py);
 * the executor thread serves the subscriptions, services, actions, parameters, the
-  transitions and the 1 Hz /diagnostics; it is woken per cycle only while an action waits
-  for cycles.
+  transitions and the 1 Hz /diagnostics; woken per cycle only while an action waits.
 
 Both reach the core only under one lock; the core itself is single-threaded code. Safety
 timing (staleness, watchdog feeding, action timeouts, /diagnostics) runs on the steady
@@ -61,6 +59,7 @@ from ted_array_driver.core.estimation import EstimatorParams
 from ted_array_driver.core.geometry import SEGMENTS_PER_AXIS, ArrayShape
 from ted_array_driver.io.can_link import BusFactory, CanLink, open_bus
 from ted_array_driver.ros.actions import ExcitationServer, SetTendonsServer
+from ted_array_driver.ros.clock_feed import ClockFeed
 from ted_array_driver.ros.diagnostics import HealthLog, LinkSnapshot, diagnostics, start_warning
 from ted_array_driver.ros.messages import cycle_messages, goals_of, segment_values, stamp_of
 from ted_array_driver.ros.params import declare_from_specs
@@ -89,10 +88,8 @@ def settle_memory() -> None:
     """Collect once, then exempt every object alive from the garbage collector.
 
     rclpy, numpy and the messages leave tens of thousands of objects behind the start; the
-    interpreter's first full collections, within seconds of it, stop the whole process for
-    tens of ms to scan them (longer on a loaded machine), long enough for the boards to miss
-    the host. Frozen, they are never scanned again. Called by ``main`` (not by tests that
-    build several nodes in one process), before the first frame to the boards.
+    first full collections would stop the process for tens of ms to scan them, long enough
+    for the boards to miss the host. Called by ``main``, before the first frame out.
     """
     gc.collect()
     gc.freeze()
@@ -146,8 +143,8 @@ class DriverNode(LifecycleNode):
         self.excitation = ExcitationServer(self, self)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
-        # On the steady clock: under use_sim_time without /clock a ROS-clock timer never fires.
-        self.create_timer(1.0, self._publish_diagnostics,
+        self.clock_feed = ClockFeed(self)
+        self.create_timer(1.0, self._publish_diagnostics,   # steady: fires without /clock
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
         if freeze_gc:
             settle_memory()      # before the first frame: the boards' watchdog starts with it
@@ -242,7 +239,8 @@ class DriverNode(LifecycleNode):
         logger.info(
             f'configured: {config.axes} boards on {config.can.interface}:{config.can.channel} '
             f'({core.profile.value}, {config.estimation_rate_hz:g} Hz, bus load '
-            f'{100 * core.bus_load:.0f}%), feedback {config.feedback}; '
+            f'{100 * core.bus_load:.0f}%), feedback {config.feedback}'
+            f'{", use_sim_time" if self.get_clock().ros_time_is_active else ""}; '
             f'{len(answering)} of {config.axes} boards answer')
         warning = start_warning(answering, config.axes, BOARD_WAIT_S)
         if warning:
@@ -355,14 +353,14 @@ class DriverNode(LifecycleNode):
                 self._latencies_ms.append(1e3 * (time.monotonic() - now))
             link.send(frames)
             if results:
-                # The offset from the monotonic clock (the core's) to the node's clock (the
-                # wall clock, or sim time under use_sim_time), read back to back: stamps then
-                # follow the cycles' own times.
+                # The offset from the monotonic clock (the core's) to the node's clock,
+                # read back to back: stamps then follow the cycles' own times; under
+                # use_sim_time, the sim's /clock as it sent it (ros/stamps.py).
+                sim_time_at = self.clock_feed.take()
                 offset_ns = clock.now().nanoseconds - time.monotonic_ns()
-                received = not clock.ros_time_is_active
                 try:
                     for result in results:
-                        self._publish(result.state, offset_ns, received)
+                        self._publish(result.state, offset_ns, sim_time_at)
                 except Exception as exc:  # noqa: BLE001 - publishing must not stop control
                     # rclpy's signal handler shuts the context down before shutdown() stops
                     # this thread: publishing then fails, and the boards stay commanded.
@@ -372,10 +370,11 @@ class DriverNode(LifecycleNode):
 
     # -- publishing (on the control thread, once the commands are out) -----------------------
 
-    def _publish(self, s: CycleState, clock_offset_ns: int, received: bool) -> None:
+    def _publish(self, s: CycleState, clock_offset_ns: int,
+                 sim_time_at: Callable[[int], int | None] | None) -> None:
         # Stamp (ros/stamps.py): when the kernel took the cycle's newest report (under
-        # use_sim_time when the cycle closed), so that readings line up with other recordings.
-        stamp = stamp_of(self.stamps.stamp_ns(s, clock_offset_ns, received))
+        # use_sim_time, the sim's time then), so that readings line up with other recordings.
+        stamp = stamp_of(self.stamps.stamp_ns(s, clock_offset_ns, sim_time_at))
         out = cycle_messages(s, self.shape, stamp, self._frame_id)
         self.state_pub.publish(out.state)
         self.temperature_pub.publish(out.temperature)
@@ -409,6 +408,7 @@ class DriverNode(LifecycleNode):
         return float(np.percentile(values, 50)), float(np.percentile(values, 99))
 
     def _publish_diagnostics(self) -> None:
+        self.clock_feed.take()
         p50, p99 = self.latency_stats_ms()
         with self.lock:
             core, link = self.core, self.link
@@ -430,9 +430,9 @@ class DriverNode(LifecycleNode):
         """Return the codec's reason for rejecting ``msg`` (built at 1 Hz, not per frame)."""
         try:
             core.codec.decode(msg)
+            return ''
         except ProtocolError as exc:
             return str(exc)
-        return ''
 
     # -- ROS inputs -------------------------------------------------------------------------------
 
@@ -584,13 +584,13 @@ class DriverNode(LifecycleNode):
     def destroy_node(self) -> None:
         """Destroy the node, its action servers and its lifecycle state machine.
 
-        rclpy's destroy_node leaves those three, which hold the rcl node, to the garbage
-        collector. rcl keys the /rosout publisher by logger name, so collecting them later
-        would unregister the publisher of a node of the same name created meanwhile (the
-        driver restarted in the same process): its log would no longer reach /rosout.
+        rclpy's destroy_node leaves those three, which hold the rcl node, to the collector.
+        rcl keys the /rosout publisher by logger name: collected later, they would unregister
+        that of a node of the same name created meanwhile (a restart in the same process).
         """
         self.set_tendons.server.destroy()
         self.excitation.server.destroy()
+        self.clock_feed.close()
         super().destroy_node()
         self._state_machine.destroy_when_not_in_use()
 

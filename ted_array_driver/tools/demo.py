@@ -6,6 +6,11 @@ scripted goal sequence over all 12 tendons through the ``set_tendons`` action wh
 terminal view shows every segment's estimated temperature and phase. At the end it prints
 a summary (flip times, estimate error against the sim's truth, tracking error) and writes
 ``demo_output/demo.png`` and ``demo_output/summary.txt``.
+
+``--sim-time`` runs the sim and the driver on the sim's clock (``use_sim_time``, the sim
+publishing /clock, as ``launch/sim.launch.py`` does) and ``--rate-factor`` sets the sim's
+pace: every stamp is then simulated time, the script starts at 15 s of it and a step
+every 4 s, so runs at different rates compare segment for segment.
 """
 
 from __future__ import annotations
@@ -33,6 +38,10 @@ AXES, SEGMENTS = 12, 8
 PHASE_GLYPH = {0: ('C', '\033[34m'), 1: ('h', '\033[33m'), 2: ('H', '\033[31m'),
                3: ('c', '\033[36m'), 4: ('F', '\033[35m')}
 RESET = '\033[0m'
+#: Under --sim-time the script starts at this simulated time, s, and its steps every
+#: STEP_SLOT_S (the slowest flip takes ~1.3 s).
+SIM_START_S = 15.0
+STEP_SLOT_S = 4.0
 
 #: The scripted sequence: (what it shows, goal per tendon).
 SCRIPT: list[tuple[str, list[int]]] = [
@@ -69,20 +78,23 @@ class DemoLog:
 class HandController(Node):
     """A hand controller: sends tendon goals, watches the array."""
 
-    def __init__(self) -> None:
-        super().__init__('demo_hand_controller')
+    def __init__(self, sim_time: bool = False) -> None:
+        super().__init__('demo_hand_controller')    # reads stamps, never its own clock
         self.rec = DemoLog()
+        # The figures cover the states stamped from .._start_s to .._end_s.
+        self.script_start_s, self.script_end_s = -math.inf, math.inf
         self.latest: ArrayState | None = None
         self.t0 = time.monotonic()
-        self.wall0 = time.time()
+        # The stamps' zero: sim time starts at 0 s, the wall clock now.
+        self.stamp0 = 0.0 if sim_time else time.time()
         self.create_subscription(ArrayState, 'state', self._on_state, 50)
         self.create_subscription(SimTruth, 'truth', self._on_truth, 50)
         self.action = ActionClient(self, SetTendons, 'set_tendons')
 
     def _stamp(self, msg: ArrayState | SimTruth) -> float:
         # Header stamps: a state's is when its readings were in, the truth's when the sim
-        # published it; both on the wall clock, so they line up across processes.
-        return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec - self.wall0
+        # published it; both on one clock (the wall's or the sim's), so they line up.
+        return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec - self.stamp0
 
     def _on_state(self, msg: ArrayState) -> None:
         r = self.rec
@@ -141,11 +153,37 @@ class LiveView:
         self._drawn = len(lines)
 
 
+def wait_until_stamp(node: HandController, stamp_s: float, wall_limit_s: float) -> None:
+    """Spin until the newest state is stamped at ``stamp_s`` or later (or the wall limit)."""
+    limit = time.monotonic() + wall_limit_s
+    while ((not node.rec.state_t or node.rec.state_t[-1] < stamp_s)
+           and time.monotonic() < limit):
+        rclpy.spin_once(node, timeout_sec=0.02)
+
+
+def stop_code(proc: subprocess.Popen[bytes], timeout_s: float = 15.0) -> int | str:
+    """Wait for a process sent SIGINT; kill it if it does not end in ``timeout_s``."""
+    try:
+        return proc.wait(timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+        return f'killed after {timeout_s:g} s'
+
+
 def run_script(node: HandController, view: LiveView, step_timeout_s: float,
-               script: list[tuple[str, list[int]]]) -> list[tuple[str, float, float, bool]]:
-    """Play the goal sequence; return (caption, start, elapsed, success) per step."""
+               script: list[tuple[str, list[int]]], slot_s: float | None = None
+               ) -> list[tuple[str, float, float, bool]]:
+    """Play the goal sequence; return (caption, start, elapsed, success) per step.
+
+    slot_s: step k starts at ``node.script_start_s + k slot_s`` of the states' clock (sim
+    time under --sim-time: every run's goals at the same simulated times); without it, a
+    step starts 1 s of that clock after the last one ended.
+    """
     results = []
-    for caption, goal in script:
+    for k, (caption, goal) in enumerate(script):
+        if slot_s is not None:
+            wait_until_stamp(node, node.script_start_s + k * slot_s, 60.0)
         request = SetTendons.Goal(axis=list(range(AXES)), hot_segments=goal,
                                   timeout_s=step_timeout_s)
         started = time.monotonic() - node.t0
@@ -167,9 +205,9 @@ def run_script(node: HandController, view: LiveView, step_timeout_s: float,
         results.append((caption, started, time.monotonic() - node.t0 - started,
                         bool(result.success)))
         view.draw(node.latest, f'{caption}: {result.message}')
-        settle = time.monotonic() + 1.0          # a breath between steps
-        while time.monotonic() < settle:
-            rclpy.spin_once(node, timeout_sec=0.05)
+        if slot_s is None:                       # a breath between steps
+            wait_until_stamp(node, node.rec.state_t[-1] + 1.0 if node.rec.state_t
+                             else -math.inf, 10.0)
     return results
 
 
@@ -207,16 +245,22 @@ def truth_at(rec: DemoLog, times: npt.ArrayLike) -> npt.NDArray[np.float64]:
     return np.asarray((1.0 - w) * truth[k - 1] + w * truth[k], dtype=np.float64)
 
 
-def errors(rec: DemoLog) -> tuple[float, float, float]:
-    """Estimate RMS and max error against the truth, and the mean tracking error, degC."""
-    if len(rec.truth_t) < 2 or not rec.state_t:
+def errors(rec: DemoLog, since_s: float = -math.inf, until_s: float = math.inf
+           ) -> tuple[float, float, float]:
+    """Estimate RMS and max error against the truth, and the mean tracking error, degC.
+
+    Over the states stamped from ``since_s`` to ``until_s``.
+    """
+    state_t = np.asarray(rec.state_t)
+    keep = (state_t >= since_s) & (state_t <= until_s)
+    if len(rec.truth_t) < 2 or not keep.any():
         return math.nan, math.nan, math.nan
-    est = np.stack(rec.temperature).astype(np.float64)
-    ref = truth_at(rec, rec.state_t)
+    est = np.stack(rec.temperature).astype(np.float64)[keep]
+    ref = truth_at(rec, state_t[keep])
     err = est - ref
     ok = np.isfinite(err)
-    phase = np.stack(rec.phase)
-    setpoint = np.stack(rec.setpoint)
+    phase = np.stack(rec.phase)[keep]
+    setpoint = np.stack(rec.setpoint)[keep]
     idle = ok & np.isin(phase, (0, 2)) & np.isfinite(setpoint)
     track = np.abs(setpoint - ref)[idle]
     return (float(np.sqrt(np.mean(err[ok] ** 2))), float(np.max(np.abs(err[ok]))),
@@ -270,19 +314,28 @@ def main(argv: list[str] | None = None) -> int:
                         help='play only the first STEPS steps of the script')
     parser.add_argument('--calibration', default=None,
                         help='calibration YAML for the driver (default: the sim seed 1 one)')
+    parser.add_argument('--sim-time', action='store_true',
+                        help="everyone on the sim's /clock (use_sim_time)")
+    parser.add_argument('--rate-factor', type=float, default=1.0,
+                        help='simulated seconds per wall-clock second')
     args = parser.parse_args(argv)
+    if not 0.0 < args.rate_factor <= 10.0:
+        parser.error(f'--rate-factor {args.rate_factor}: not in (0, 10]')
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     out = pathlib.Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
     calibration = args.calibration or str(
         pathlib.Path(get_package_share_directory('ted_array_driver')) / 'config' /
         'calibration' / 'sim_seed1.yaml')
-    can = ['-p', 'can_interface:=udp_multicast', '-p', f'can_channel:={args.channel}']
-    driver_args = can + (['-p', f'calibration_file:={calibration}']
+    shared = ['-p', 'can_interface:=udp_multicast', '-p', f'can_channel:={args.channel}']
+    if args.sim_time:
+        shared += ['-p', 'use_sim_time:=true']
+    driver_args = shared + (['-p', f'calibration_file:={calibration}']
                          if pathlib.Path(calibration).exists() else [])
     logs = {name: open(out / f'{name}.log', 'w') for name in ('sim', 'driver')}  # noqa: SIM115
     procs = {
-        'sim': subprocess.Popen([executable('sim'), '--ros-args', *can, '-p', 'seed:=1'],
+        'sim': subprocess.Popen([executable('sim'), '--ros-args', *shared, '-p', 'seed:=1',
+                                 '-p', f'rate_factor:={args.rate_factor}'],
                                 stdout=logs['sim'], stderr=subprocess.STDOUT),
         'driver': subprocess.Popen([executable('driver'), '--ros-args', *driver_args],
                                    stdout=logs['driver'], stderr=subprocess.STDOUT),
@@ -290,7 +343,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f'demo: sim (pid {procs["sim"].pid}) and driver (pid {procs["driver"].pid}) '
           f'started; logs in {out}/', flush=True)
     rclpy.init()
-    node = HandController()
+    node = HandController(sim_time=args.sim_time)
     view = LiveView()
     code = 1
     try:
@@ -301,18 +354,27 @@ def main(argv: list[str] | None = None) -> int:
             if dead or time.monotonic() > deadline:
                 print(f'demo: {dead or "driver"} did not come up; see {out}/*.log')
                 return 1
-        steps = run_script(node, view, args.step_timeout, SCRIPT[:args.steps])
+        if args.sim_time:
+            # Every run from the same array: the script starts at SIM_START_S of the sim's
+            # time, not when this process found the others (3x as much sim time at 3x).
+            wait_until_stamp(node, SIM_START_S, 60.0)
+            node.script_start_s = SIM_START_S
+        steps = run_script(node, view, args.step_timeout, SCRIPT[:args.steps],
+                           STEP_SLOT_S if args.sim_time else None)
+        if args.sim_time:                     # the last step's slot too
+            node.script_end_s = SIM_START_S + len(steps) * STEP_SLOT_S
+            wait_until_stamp(node, node.script_end_s, 60.0)
         code = 0 if all(ok for *_, ok in steps) else 1
     except KeyboardInterrupt:
         steps = []
     finally:
         for p in procs.values():
             p.send_signal(signal.SIGINT)
-        exit_codes = {n: p.wait(15) for n, p in procs.items()}
+        exit_codes = {n: stop_code(p) for n, p in procs.items()}
         node.destroy_node()
         rclpy.try_shutdown()
     flips = flip_times(node.rec)
-    rms, worst, track = errors(node.rec)
+    rms, worst, track = errors(node.rec, node.script_start_s, node.script_end_s)
     lines = ['', 'demo summary', '============']
     for caption, _start, elapsed, ok in steps:
         lines.append(f'  {"ok  " if ok else "FAIL"} {elapsed:6.2f} s  {caption}')
@@ -320,6 +382,9 @@ def main(argv: list[str] | None = None) -> int:
         f = np.asarray(flips)
         lines.append(f'  segment flips: {f.size}, median {np.median(f):.2f} s, 90% within '
                      f'{np.percentile(f, 90):.2f} s, slowest {f.max():.2f} s')
+    if args.sim_time:
+        lines.append(f"  on the sim's clock at {args.rate_factor:g}x real time; the figures "
+                     f"below from {node.script_start_s:g} to {node.script_end_s:g} s of it")
     lines.append(f'  estimate against truth: RMS {rms:.2f} degC, max {worst:.2f} degC')
     lines.append(f'  tracking (idle segments, setpoint - truth): mean {track:.2f} degC')
     lines.append(f'  exit codes after SIGINT: {exit_codes}')

@@ -183,6 +183,23 @@ def test_under_use_sim_time_without_a_clock_diagnostics_are_still_published(
     assert hand.driver.get_clock().now().nanoseconds == 0      # no /clock: time stands
 
 
+def test_under_use_sim_time_clock_messages_do_not_wake_the_drivers_executor(
+        hand_factory) -> None:
+    hand = hand_factory(driver={'use_sim_time': True}, sim={'use_sim_time': True})
+    hand.wait_for(lambda s: s.cycle > 20, 20.0)
+    # /clock is read by the control thread through a helper node no executor spins
+    # (ros/clock_feed.py); the driver node itself, which the executor waits on, has no
+    # subscription to it, nor has the sim, which is the clock.
+    readers = {(i.node_namespace, i.node_name)
+               for i in hand.probe.get_subscriptions_info_by_topic('/clock')}
+    assert ('/', f'{hand.driver.get_name()}_clock') in readers
+    assert ('/', hand.driver.get_name()) not in readers
+    assert ('/', hand.sim.get_name()) not in readers
+    # And the driver's stamps follow the sim's time.
+    hand.wait_for(lambda s: abs(s.header.stamp.sec + 1e-9 * s.header.stamp.nanosec
+                                - hand.sim.sim.time_s) < 0.5, 5.0)
+
+
 def test_with_sim_time_on_both_the_state_and_the_truth_share_one_clock(hand_factory) -> None:
     from ted_array_msgs.msg import SimTruth
     hand = hand_factory(driver={'use_sim_time': True}, sim={'use_sim_time': True})
@@ -202,12 +219,15 @@ def test_with_sim_time_on_both_the_state_and_the_truth_share_one_clock(hand_fact
     # The sim stamps its truth with its simulated time exactly.
     assert truths and all(abs(stamp(t) - t.sim_time_s) < 1e-6 for t in truths[-20:])
     # The driver's cycles are stamped in simulated time too: over 200 cycles their stamps
-    # advance with the sim's time (slope 1; wall time at 3x would give 1/3). Each stamp
-    # carries the lag of the last /clock the driver took and each arrival the probe's own
-    # lag, a few hundred ms of sim time at worst on a loaded machine: over 4 s of sim time
-    # that moves the slope by less than 0.2.
+    # advance with the sim's time (slope 1; wall time at 3x would give 1/3). Each arrival
+    # carries the probe's own lag, a few hundred ms of sim time at worst on a loaded
+    # machine: over 4 s of sim time that moves the slope by less than 0.2.
     window = np.array([a for a in arrivals if a[0] >= 60])
     stamps = window[:, 1]
     slope = np.polyfit(window[:, 2], stamps, 1)[0]
     assert 0.8 < slope < 1.2, f'state stamps advance {slope:.2f} s per s of sim time'
     assert 0.0 < stamps[-1] <= hand.sim.sim.time_s
+    # Exactly: each stamp is the time of the PWM period that sent the cycle's last report
+    # (the sim's /clock then), a multiple of the 5 ms period, however late the driver was.
+    off_ns = np.array([round(t * 1e9) % 5_000_000 for t in stamps])
+    assert np.all(np.minimum(off_ns, 5_000_000 - off_ns) < 1000), off_ns

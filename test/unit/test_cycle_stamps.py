@@ -11,7 +11,7 @@ import can
 
 from ted_array_driver.core.cycle_state import CycleState
 from ted_array_driver.io.can_link import open_bus
-from ted_array_driver.ros.stamps import CycleStamps
+from ted_array_driver.ros.stamps import ClockHistory, CycleStamps
 from ted_array_sim.loopback import Loopback, default_driver_config
 
 
@@ -39,8 +39,17 @@ def test_a_cycle_handled_late_is_stamped_when_its_frame_came_in() -> None:
     stamp = stamps.stamp_ns(_cycle(handled), offset_ns) * 1e-9
     assert abs(stamp - msg.timestamp) < 1e-3            # when it came in (clocks read apart)
     assert stamp <= time.time() - 0.2
-    # Under sim time (received=False): when the cycle closed, as before.
-    assert stamps.stamp_ns(_cycle(handled), offset_ns, received=False) == (
+    # Under sim time: the simulated time of the newest /clock sent before the frame came
+    # in, however long it waited; with none that old, when the cycle closed.
+    sent_ns = int(msg.timestamp * 1e9)
+    history = ClockHistory()
+    for ahead_us, sim_ns in ((-5500, 1_000_000_000), (-500, 1_005_000_000),
+                             (4500, 1_010_000_000)):
+        history.add(sent_ns + 1000 * ahead_us, sim_ns)
+    assert stamps.stamp_ns(_cycle(handled), offset_ns, history.at) == 1_005_000_000
+    late = ClockHistory()
+    late.add(sent_ns + 10_000_000, 2_000_000_000)
+    assert stamps.stamp_ns(_cycle(handled), offset_ns, late.at) == (
         int(handled * 1e9) + offset_ns)
     # A cycle closed when no frame was taken (a silent bus): when it closed.
     closed = time.monotonic()
@@ -65,3 +74,13 @@ def test_a_frame_without_a_usable_receive_time_is_stamped_when_handled() -> None
     finally:
         reader.shutdown()
         sender.shutdown()
+
+
+def test_the_clock_history_gives_the_time_of_the_newest_clock_sent_by_then() -> None:
+    history = ClockHistory(kept=3)
+    assert history.at(10) is None                       # nothing kept
+    for sent_ns, sim_ns in ((100, 0), (200, 5), (300, 10), (250, 99), (400, 15)):
+        history.add(sent_ns, sim_ns)                    # (250, 99) out of order: skipped
+    assert history.at(399) == 10 and history.at(400) == 15 and history.at(10**12) == 15
+    assert history.at(250) == 5
+    assert history.at(150) is None                      # (100, 0) no longer kept
