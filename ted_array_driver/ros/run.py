@@ -12,8 +12,10 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 
-#: A shutdown still running after this long dumps every thread's stack to stderr, s: a
-#: stuck stop then says where it is stuck.
+#: A shutdown still running after this long dumps every thread's stack to stderr and ends
+#: the process with code 1, s: a stuck stop says where it is stuck, and stops. By then the
+#: node's own shutdown has disabled the boards; what hangs is the middleware's teardown (a
+#: demo's sim once spun in rcl's node destruction, node.destroy_node, for minutes).
 STUCK_SHUTDOWN_S = 5.0
 
 
@@ -57,7 +59,7 @@ def run(factory: Callable[[], Node], args: list[str] | None = None,
         raise SystemExit(2) from None
     finally:
         # Never cancelled: the interpreter's own teardown, after this, can be what hangs.
-        faulthandler.dump_traceback_later(STUCK_SHUTDOWN_S, exit=False)
+        faulthandler.dump_traceback_later(STUCK_SHUTDOWN_S, exit=True)
         if node is not None:
             shutdown = getattr(node, 'shutdown', None)
             if callable(shutdown):
