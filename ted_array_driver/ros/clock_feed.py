@@ -41,9 +41,11 @@ class ClockFeed:
         clock = node.get_clock()
         assert isinstance(clock, ROSClock)
         self._clock = clock
+        # Not the process's --ros-args: a `-r __node:=left_hand` (launch_ros's name=) would
+        # give it the driver's own name.
         self._helper = Node(f'{node.get_name()}_clock', namespace=node.get_namespace(),
                             context=node.context, start_parameter_services=False,
-                            enable_rosout=False)
+                            enable_rosout=False, use_global_arguments=False)
         self._sub: Subscription | None = None     # made when first needed
         self.history = ClockHistory()
         self._lock = threading.Lock()             # the control thread and the executor's

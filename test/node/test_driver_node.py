@@ -8,12 +8,17 @@ import time
 
 import numpy as np
 import pytest
+import rclpy
 from rcl_interfaces.msg import ParameterType
+from rclpy.context import Context
 from rclpy.parameter import Parameter
 from std_srvs.srv import SetBool
 from support import DISCOVERY_S, ActionClient, wait_future
 from ted_array_msgs.action import SetTendons
 from ted_array_msgs.msg import ArrayState, SegmentTemperatures, TendonGoals
+
+from ted_array_driver.io.can_link import open_bus
+from ted_array_driver.ros.driver_node import DriverNode
 
 
 def test_the_driver_publishes_every_cycle_with_every_board_ok(hand) -> None:
@@ -231,3 +236,25 @@ def test_with_sim_time_on_both_the_state_and_the_truth_share_one_clock(hand_fact
     # (the sim's /clock then), a multiple of the 5 ms period, however late the driver was.
     off_ns = np.array([round(t * 1e9) % 5_000_000 for t in stamps])
     assert np.all(np.minimum(off_ns, 5_000_000 - off_ns) < 1000), off_ns
+
+
+def test_a_node_name_remapped_on_the_command_line_is_the_drivers_alone() -> None:
+    # `ros2 run ... --ros-args -r __node:=left_hand`, as launch_ros's name= passes it: the
+    # remap applies to every node of the process, so the /clock helper must not take it.
+    context = Context()
+    rclpy.init(context=context, args=['--ros-args', '-r', '__node:=left_hand'])
+    try:
+        driver = DriverNode(open_bus, context=context, parameter_overrides=[
+            Parameter('autostart', value=False)])
+        try:
+            assert driver.get_name() == 'left_hand'
+            deadline = time.monotonic() + DISCOVERY_S
+            while ('left_hand_clock' not in driver.get_node_names()
+                   and time.monotonic() < deadline):
+                time.sleep(0.05)
+            names = driver.get_node_names()
+            assert names.count('left_hand') == 1 and 'left_hand_clock' in names, names
+        finally:
+            driver.destroy_node()
+    finally:
+        context.try_shutdown()
