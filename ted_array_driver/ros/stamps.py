@@ -14,7 +14,8 @@ that sent it: the sim publishes each period's /clock just before its frames, so 
 the newest /clock the sim had published when the kernel took the frame
 (:class:`ClockHistory`, fed from ``/clock`` by ros/clock_feed.py). Exact at any rate
 factor and through a backlog; without a /clock older than the frame, the time the cycle
-closed.
+closed. The /clock's source timestamps and the frames' receive times are compared as one
+clock: the sim and the driver on one machine, as the sim is run.
 """
 
 from __future__ import annotations
