@@ -15,7 +15,9 @@ from rclpy.node import Node
 #: A shutdown still running after this long dumps every thread's stack to stderr and ends
 #: the process with code 1, s: a stuck stop says where it is stuck, and stops. By then the
 #: node's own shutdown has disabled the boards; what hangs is the middleware's teardown (a
-#: demo's sim once spun in rcl's node destruction, node.destroy_node, for minutes).
+#: demo's sim once spun in rcl's node destruction, node.destroy_node, for minutes: a busy
+#: wait in Fast DDS 2.14's teardown, of the kind eProsima/Fast-DDS#6513 and
+#: test/support.py's destroy_node describe).
 STUCK_SHUTDOWN_S = 5.0
 
 

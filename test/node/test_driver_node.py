@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import math
 import re
 import time
@@ -258,3 +259,4 @@ def test_a_node_name_remapped_on_the_command_line_is_the_drivers_alone() -> None
             driver.destroy_node()
     finally:
         context.try_shutdown()
+        gc.collect()            # its participant goes now, not in a later test (conftest)
