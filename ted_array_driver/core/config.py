@@ -150,6 +150,7 @@ def check_parameters(
 # The driver's parameters: one table, one validated configuration object.
 
 FEEDBACK_MODES = ('dynamic', 'static', 'reference')
+ESTIMATORS = ('arx', 'thermal')
 STRATEGIES = ('standby', 'naive')
 
 DRIVER_PARAMS: tuple[ParamSpec, ...] = (
@@ -170,6 +171,9 @@ DRIVER_PARAMS: tuple[ParamSpec, ...] = (
               read_only=True),
     ParamSpec('calibration_file', 'str', "per-segment calibration YAML; empty: the seed's "
               'values (with a warning)', read_only=True),
+    ParamSpec('estimator', 'str', "temperature estimator: arx (the seed's eq. 23) or thermal "
+              '(eq. 23 for the TED face, then the wire with its contact lag and latent heat)',
+              choices=ESTIMATORS, read_only=True),
     ParamSpec('heat_exchanger_board', 'int', 'board whose thermocouple reads the heat '
               'exchanger', minimum=0, maximum=11),
     ParamSpec('max_hold_s', 'float', "longest gap in a segment's readings bridged by the "
@@ -242,6 +246,7 @@ class DriverConfig:
     axes: int
     estimation_rate_hz: float
     calibration_file: str
+    estimator: str
     heat_exchanger_board: int
     max_hold_s: float
     board_timeout_s: float
@@ -285,6 +290,7 @@ class DriverConfig:
             axes=int(v['axes']),
             estimation_rate_hz=rate,
             calibration_file=str(v['calibration_file']),
+            estimator=str(v['estimator']),
             heat_exchanger_board=int(v['heat_exchanger_board']),
             max_hold_s=float(v['max_hold_s']),
             board_timeout_s=float(v['board_timeout_s']),

@@ -33,11 +33,12 @@ from ted_array_driver.core.cycle_state import (
 from ted_array_driver.core.errors import ConfigError, ProtocolError
 from ted_array_driver.core.estimation import (
     Decimator,
-    DynamicEstimator,
     EstimatorParams,
     SegmentStatus,
     static_estimate,
 )
+from ted_array_driver.core.estimation.thermal import make_estimator
+from ted_array_driver.core.estimation.wire import WireParams, wire_prior
 from ted_array_driver.core.excitation import ExcitationProgram
 from ted_array_driver.core.geometry import SAMPLE_RATE_HZ, SEGMENTS_PER_AXIS, ArrayShape
 from ted_array_driver.core.protocol import (
@@ -126,7 +127,8 @@ class ArrayDriver:
       zeroes it). The same holds while a calibration program plays.
     """
 
-    def __init__(self, config: DriverConfig, params: EstimatorParams, now_s: float) -> None:
+    def __init__(self, config: DriverConfig, params: EstimatorParams, now_s: float,
+                 wire: WireParams | None = None) -> None:
         self.config = config
         self.shape = ArrayShape(config.axes, SEGMENTS_PER_AXIS)
         shape = self.shape.shape
@@ -159,7 +161,9 @@ class ArrayDriver:
         self.codec = Codec(config.axes, self.profile)
         self.assembler = ReportAssembler(config.axes, self.report_period_s)
         self.decimator = Decimator(self.host_factor, self.shape) if self.host_factor > 1 else None
-        self.estimator = DynamicEstimator(params, config.max_hold_s)
+        seg = config.segments       # the wire prior's transformation temperatures: the alloy's
+        self.estimator = make_estimator(config.estimator, params, config.max_hold_s, wire or (
+            wire_prior(self.shape, (seg.mf_c, seg.ms_c, seg.as_c, seg.af_c))))
         self.params = params
         self.planner = SegmentPlanner(shape, config.segments)
         self.controller = TemperatureController(shape, config.control)

@@ -12,6 +12,8 @@ One module per idea:
 - :mod:`.status`: segment status, and how gaps in the readings are held and bridged.
 - :mod:`.arx`: the seed's constrained ARX model, eq. 23, for the whole array (the hot path).
 - :mod:`.decimation`: 200 Hz board samples to estimation-rate window means.
+- :mod:`.wire`: the wire behind the TED face: contact lag, latent heat, hysteresis.
+- :mod:`.thermal`: the ``thermal`` estimator, eq. 23 for the face then the wire stage.
 
 The names below are the package's interface; import them from here.
 """

@@ -1,0 +1,66 @@
+"""The ``thermal`` estimator: eq. 23 for the TED's top face, then the wire behind it.
+
+Eq. 23 (:mod:`.arx`) turns V_S, P, Q and T_C into the temperature under the wire; the wire
+stage (:mod:`.wire`) adds what eq. 23 has no state for, the wire's own heat capacity on its
+contact and the latent heat and hysteresis of its transformation. Against the sim's truth,
+over the goal-cycling run of ``bench_estimate_accuracy``, that takes the maximum error from
+~9.9 to ~3 degC and the RMS from 0.62 to 0.28, at ~10 us more per step; the wire stage's
+fraction is a sensorless estimate of each segment's austenite fraction.
+
+Gaps are eq. 23's: a segment INVALID there has no face, and its wire restarts at the face
+when readings return (:class:`.wire.WireStage`).
+"""
+
+from __future__ import annotations
+
+from ted_array_driver.core.arrays import BoolArray, FloatArray
+from ted_array_driver.core.estimation.arx import DynamicEstimator, EstimatorOutput
+from ted_array_driver.core.estimation.params import EstimatorParams
+from ted_array_driver.core.estimation.status import DEFAULT_MAX_BRIDGE_S, DEFAULT_MAX_HOLD_S
+from ted_array_driver.core.estimation.wire import WireParams, WireStage
+
+
+class ThermalEstimator:
+    """Eq. 23 then the wire stage, with :class:`DynamicEstimator`'s interface.
+
+    ``output.temp_c`` is the wire's temperature; ``face_c`` eq. 23's face estimate and
+    ``fraction`` the austenite fraction, read-only views overwritten by each step.
+    """
+
+    def __init__(self, params: EstimatorParams, wire: WireParams,
+                 max_hold_s: float = DEFAULT_MAX_HOLD_S,
+                 max_bridge_s: float = DEFAULT_MAX_BRIDGE_S) -> None:
+        if wire.shape != params.shape:
+            raise ValueError(f'wire parameters of shape {wire.shape} for an array of '
+                             f'{params.shape}')
+        self.face = DynamicEstimator(params, max_hold_s, max_bridge_s)
+        self.wire = WireStage(wire, params.rate_hz)
+        face = self.face.output
+        self.output = EstimatorOutput(self.wire.output.temp_c, face.status, face.hold_steps)
+
+    @property
+    def face_c(self) -> FloatArray:
+        """Eq. 23's estimate of the top face, degC."""
+        return self.face.output.temp_c
+
+    @property
+    def fraction(self) -> FloatArray:
+        """Austenite fraction of each wire segment, 0..1 (NaN before its first estimate)."""
+        return self.wire.output.fraction
+
+    def step(self, heat_exchanger_c: float, joule_a2: FloatArray, seebeck_v: FloatArray,
+             valid: BoolArray | None = None, *, peltier_w: FloatArray) -> EstimatorOutput:
+        """Advance one step (the arguments of :meth:`DynamicEstimator.step`)."""
+        face = self.face.step(heat_exchanger_c, joule_a2, seebeck_v, valid, peltier_w=peltier_w)
+        self.wire.step(face.temp_c)
+        return self.output
+
+
+def make_estimator(name: str, params: EstimatorParams, max_hold_s: float,
+                   wire: WireParams) -> DynamicEstimator | ThermalEstimator:
+    """Return the estimator the ``estimator`` parameter names: ``arx`` or ``thermal``."""
+    if name == 'arx':
+        return DynamicEstimator(params, max_hold_s)
+    if name == 'thermal':
+        return ThermalEstimator(params, wire, max_hold_s)
+    raise ValueError(f"estimator must be 'arx' or 'thermal', got {name!r}")

@@ -1,0 +1,250 @@
+"""The SMA wire behind the TED face: contact lag, latent heat and hysteresis.
+
+The second stage of the ``thermal`` estimator. Eq. 23 (:mod:`.arx`) follows the TED's top
+face well, but the wire lies on that face through a thermal contact and absorbs latent heat
+while it transforms: after a current reversal at full duty the face moves ~15 K in ~30 ms
+and the wire follows over 0.03-0.1 s (longer inside the transformation band). Against the
+sim's truth that lag is most of eq. 23's maximum error. This stage gives the wire its own
+state, an enthalpy per segment, driven by the face estimate::
+
+    C_w dT_w/dt + m L dxi/dt = G (T_face - T_w)
+    tau = C_w / G                       (contact_time_s, s)
+    H = T_w + (L / c_p) xi              (enthalpy over C_w, degC; latent_temp_k = L / c_p)
+
+discretised exactly over one estimation step with the face held (``a = exp(-dt / tau)``):
+the sensible update ``T* = a T_w + (1 - a) T_face`` comes first, then the enthalpy
+``H = T* + (L / c_p) xi`` is shared between temperature and fraction on the hysteresis loop.
+The loop has linear major branches (heating ``xi = (T - As) / (Af - As)``, cooling
+``xi = (T - Mf) / (Ms - Mf)``): the fraction rises only on the heating branch, falls only on
+the cooling branch and stays put inside the loop, so on a branch the wire sits on a latent
+plateau. The foam's leak (~1% of the contact conductance) and the conduction along the wire
+to the neighbouring segments are left out.
+
+:func:`wire_prior` gives the parameters from the wire's data sheet and the contact's physics;
+:mod:`ted_array_driver.core.identification.wire_fit` fits ``contact_time_s`` per segment
+from an excitation recording. Arrays shape ``(axes, segments_per_axis)``; sequences put time
+first.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+import numpy.typing as npt
+
+from ted_array_driver.core.arrays import BoolArray, FloatArray
+from ted_array_driver.core.errors import CalibrationError
+from ted_array_driver.core.geometry import DEFAULT_SHAPE, ArrayShape
+
+# The prior, from data (docs/physical_parameters.md has each value's source):
+#: Flexinol 0.010" (0.25 mm) NiTi wire: density, kg/m^3, and specific heat, J/(kg K).
+NITI_DENSITY_KG_PER_M3 = 6450.0
+NITI_SPECIFIC_HEAT_J_PER_KG_K = 837.0
+#: Transformation enthalpy of NiTi, J/kg (24 J/g).
+NITI_LATENT_HEAT_J_PER_KG = 24.0e3
+#: Wire diameter and the length of wire over one TED, m.
+WIRE_DIAMETER_M = 0.25e-3
+SEGMENT_LENGTH_M = 30.0e-3
+#: Wire to TED face through thermal paste under the foam's pressure, W/K (~10 W/(m K) per
+#: metre of wire over the 30 mm).
+CONTACT_CONDUCTANCE_W_PER_K = 0.3
+#: Transformation temperatures of the 70 degC Flexinol alloy, degC: Mf, Ms, As, Af.
+FLEXINOL_70C_TRANSFORMATION_C = (42.0, 52.0, 68.0, 78.0)
+
+
+def prior_contact_time_s() -> float:
+    """Return C_wire / G of the data-sheet wire on the paste contact, s (27 ms)."""
+    mass_kg = (NITI_DENSITY_KG_PER_M3 * math.pi * (0.5 * WIRE_DIAMETER_M) ** 2
+               * SEGMENT_LENGTH_M)
+    return mass_kg * NITI_SPECIFIC_HEAT_J_PER_KG_K / CONTACT_CONDUCTANCE_W_PER_K
+
+
+def _grid(name: str, value: npt.ArrayLike, shape: tuple[int, int] | None) -> FloatArray:
+    try:
+        array = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise CalibrationError(f'{name} is not numeric: {exc}') from exc
+    if shape is not None:
+        if array.ndim == 0:
+            array = np.full(shape, float(array))
+        if array.shape != shape:
+            raise CalibrationError(f'{name} must have shape {shape}, got {array.shape}')
+    elif array.ndim != 2:
+        raise CalibrationError(f'{name} must have shape (axes, segments), got {array.shape}')
+    if not np.all(np.isfinite(array)):
+        raise CalibrationError(f'{name} contains NaN or infinite values')
+    array.setflags(write=False)
+    return array
+
+
+@dataclass(frozen=True, eq=False)
+class WireParams:
+    """Per-segment parameters of the wire stage, read-only arrays (axes, segments).
+
+    Attributes:
+        contact_time_s: tau = C_wire / G, the wire's lag behind the face, s (> 0).
+        latent_temp_k: L / c_p, the temperature a full transformation would move an
+            insulated wire by, K (>= 0; 0 leaves out the latent heat). A scalar is taken
+            for every segment, as are the transformation temperatures.
+        mf_c, ms_c, as_c, af_c: martensite finish/start and austenite start/finish, degC,
+            with mf < ms, as < af, mf <= as and ms <= af.
+
+    Construction raises :class:`CalibrationError` on a wrong shape, a non-finite or
+    out-of-range value.
+    """
+
+    contact_time_s: FloatArray
+    latent_temp_k: FloatArray = field(
+        default_factory=lambda: np.array(NITI_LATENT_HEAT_J_PER_KG
+                                         / NITI_SPECIFIC_HEAT_J_PER_KG_K))
+    mf_c: FloatArray = field(default_factory=lambda: np.array(FLEXINOL_70C_TRANSFORMATION_C[0]))
+    ms_c: FloatArray = field(default_factory=lambda: np.array(FLEXINOL_70C_TRANSFORMATION_C[1]))
+    as_c: FloatArray = field(default_factory=lambda: np.array(FLEXINOL_70C_TRANSFORMATION_C[2]))
+    af_c: FloatArray = field(default_factory=lambda: np.array(FLEXINOL_70C_TRANSFORMATION_C[3]))
+
+    def __post_init__(self) -> None:
+        tau = _grid('contact_time_s', self.contact_time_s, None)
+        shape = (int(tau.shape[0]), int(tau.shape[1]))
+        if np.any(tau <= 0.0):
+            raise CalibrationError('contact_time_s must be > 0 everywhere')
+        object.__setattr__(self, 'contact_time_s', tau)
+        for name in ('latent_temp_k', 'mf_c', 'ms_c', 'as_c', 'af_c'):
+            object.__setattr__(self, name, _grid(name, getattr(self, name), shape))
+        if np.any(self.latent_temp_k < 0.0):
+            raise CalibrationError('latent_temp_k must be >= 0 everywhere')
+        mf, ms, as_, af = self.mf_c, self.ms_c, self.as_c, self.af_c
+        if not (np.all(mf < ms) and np.all(as_ < af) and np.all(mf <= as_)
+                and np.all(ms <= af)):
+            raise CalibrationError('transformation temperatures need mf < ms, as < af, '
+                                   'mf <= as and ms <= af')
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(axes, segments_per_axis)."""
+        return (int(self.contact_time_s.shape[0]), int(self.contact_time_s.shape[1]))
+
+    def with_contact_time(self, contact_time_s: npt.ArrayLike) -> WireParams:
+        """Return a copy with ``contact_time_s`` replaced (the fit's result)."""
+        return WireParams(np.broadcast_to(np.asarray(contact_time_s, dtype=np.float64),
+                                          self.shape),
+                          self.latent_temp_k, self.mf_c, self.ms_c, self.as_c, self.af_c)
+
+
+def wire_prior(shape: ArrayShape = DEFAULT_SHAPE,
+               transformation_c: tuple[float, float, float, float] = (
+                   FLEXINOL_70C_TRANSFORMATION_C)) -> WireParams:
+    """Return the data-sheet parameters for every segment (module constants).
+
+    ``transformation_c`` is (Mf, Ms, As, Af), degC: the driver passes its own (mf_c ..
+    af_c parameters, the alloy's).
+    """
+    mf, ms, as_, af = (shape.full(t) for t in transformation_c)
+    return WireParams(shape.full(prior_contact_time_s()), shape.full(
+        NITI_LATENT_HEAT_J_PER_KG / NITI_SPECIFIC_HEAT_J_PER_KG_K), mf, ms, as_, af)
+
+
+def project_into_loop(temp_c: FloatArray, fraction: FloatArray,
+                      params: WireParams) -> FloatArray:
+    """Return ``fraction`` clipped between the major branches at ``temp_c`` (a valid state)."""
+    low = np.clip((temp_c - params.as_c) / (params.af_c - params.as_c), 0.0, 1.0)
+    high = np.clip((temp_c - params.mf_c) / (params.ms_c - params.mf_c), 0.0, 1.0)
+    return np.asarray(np.clip(fraction, low, high), dtype=np.float64)
+
+
+class WireOutput(NamedTuple):
+    """Read-only views of a :class:`WireStage`'s buffers, overwritten by each step.
+
+    Attributes:
+        temp_c: wire temperature, degC; NaN where the face is unknown.
+        fraction: austenite fraction 0..1 (the last known value where the face is unknown;
+            NaN before the first).
+    """
+
+    temp_c: FloatArray
+    fraction: FloatArray
+
+
+class WireStage:
+    """The wire enthalpy of every segment, stepped in place at the estimation rate.
+
+    A segment starts, and restarts after its face estimate was NaN, at the face temperature
+    with the last fraction it had (martensite before the first) projected into the loop.
+    """
+
+    def __init__(self, params: WireParams, rate_hz: float) -> None:
+        if not (math.isfinite(rate_hz) and rate_hz > 0.0):
+            raise ValueError(f'rate_hz must be finite and > 0, got {rate_hz!r}')
+        self.params = params
+        self.rate_hz = float(rate_hz)
+        shape = params.shape
+        self._a = np.exp(-1.0 / (self.rate_hz * params.contact_time_s))
+        p = params
+        self._heat_span = p.af_c - p.as_c + p.latent_temp_k
+        self._cool_span = p.ms_c - p.mf_c + p.latent_temp_k
+        self._temp = np.full(shape, math.nan)
+        self._fraction = np.zeros(shape)
+        self._out_temp = np.full(shape, math.nan)
+        self._out_fraction = np.full(shape, math.nan)
+        self._known = np.zeros(shape, dtype=bool)    # a finite face at the last step
+        self._seen = np.zeros(shape, dtype=bool)     # a finite face at some step
+        self._out = WireOutput(self._out_temp.view(), self._out_fraction.view())
+        for view in self._out:
+            view.setflags(write=False)
+
+    @property
+    def output(self) -> WireOutput:
+        """The views the steps overwrite (all NaN before the first)."""
+        return self._out
+
+    def reset(self) -> None:
+        """Forget every segment's state (the next finite face restarts it)."""
+        self._known[:] = False
+        self._seen[:] = False
+        self._fraction[:] = 0.0
+        self._out_temp[:] = math.nan
+        self._out_fraction[:] = math.nan
+
+    def step(self, face_c: FloatArray) -> WireOutput:
+        """Advance one estimation step with the face estimate ``face_c`` (NaN: unknown)."""
+        p = self.params
+        finite: BoolArray = np.isfinite(face_c)
+        start = finite & ~self._known
+        temp = self._temp
+        if start.any():
+            np.copyto(temp, face_c, where=start)
+            projected = project_into_loop(np.where(start, face_c, 0.0), self._fraction, p)
+            np.copyto(self._fraction, projected, where=start)
+        with np.errstate(invalid='ignore'):
+            sensible = np.where(start, temp, self._a * temp + (1.0 - self._a) * face_c)
+            enthalpy = sensible + p.latent_temp_k * self._fraction
+            rising = np.clip((enthalpy - p.as_c) / self._heat_span, 0.0, 1.0)
+            falling = np.clip((enthalpy - p.mf_c) / self._cool_span, 0.0, 1.0)
+        fraction = np.where(rising > self._fraction, rising,
+                            np.where(falling < self._fraction, falling, self._fraction))
+        np.copyto(self._fraction, fraction, where=finite)
+        np.copyto(temp, enthalpy - p.latent_temp_k * fraction, where=finite)
+        np.copyto(self._known, finite)
+        self._seen |= finite
+        np.copyto(self._out_temp, np.where(finite, temp, math.nan))
+        np.copyto(self._out_fraction, np.where(self._seen, self._fraction, math.nan))
+        return self._out
+
+
+def simulate_wire(params: WireParams, face_c: npt.ArrayLike,
+                  rate_hz: float) -> tuple[FloatArray, FloatArray]:
+    """Run the stage over a face sequence (n, axes, segments); return (temp_c, fraction)."""
+    face = np.asarray(face_c, dtype=np.float64)
+    if face.ndim != 3 or face.shape[1:] != params.shape:
+        raise ValueError(f'face_c must have shape (n, {params.shape[0]}, {params.shape[1]}), '
+                         f'got {face.shape}')
+    stage = WireStage(params, rate_hz)
+    temp = np.empty_like(face)
+    fraction = np.empty_like(face)
+    for k in range(face.shape[0]):
+        out = stage.step(face[k])
+        temp[k] = out.temp_c
+        fraction[k] = out.fraction
+    return temp, fraction

@@ -1,0 +1,134 @@
+"""The wire stage of the thermal estimator: contact lag, latent heat, hysteresis, gaps."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from ted_array_driver.core.errors import CalibrationError
+from ted_array_driver.core.estimation.wire import (
+    WireParams,
+    WireStage,
+    prior_contact_time_s,
+    project_into_loop,
+    simulate_wire,
+    wire_prior,
+)
+from ted_array_driver.core.geometry import ArrayShape
+
+SHAPE = ArrayShape(2, 3)
+RATE_HZ = 50.0
+
+
+def _params(tau_s: float = 0.03, latent_k: float = 28.7) -> WireParams:
+    return WireParams(SHAPE.full(tau_s), SHAPE.full(latent_k))
+
+
+def _hold(params: WireParams, face_c: float, steps: int) -> tuple[np.ndarray, np.ndarray]:
+    temp, fraction = simulate_wire(params, np.full((steps, *params.shape), face_c), RATE_HZ)
+    return temp, fraction
+
+
+def test_prior_is_the_data_sheet_wire_on_paste() -> None:
+    # 0.25 mm NiTi over 30 mm: 9.5 mg, 8.0 mJ/K; on 0.3 W/K that is 26.5 ms.
+    assert prior_contact_time_s() == pytest.approx(0.0265, abs=5e-4)
+    assert wire_prior(SHAPE).shape == SHAPE.shape
+
+
+def test_without_latent_heat_a_step_is_the_exact_first_order_lag() -> None:
+    params = _params(tau_s=0.04, latent_k=0.0)
+    face = np.concatenate([np.full((1, *SHAPE.shape), 20.0), np.full((10, *SHAPE.shape), 30.0)])
+    temp, _ = simulate_wire(params, face, RATE_HZ)
+    k = np.arange(10)
+    expected = 30.0 - 10.0 * np.exp(-(k + 1) / (RATE_HZ * 0.04))
+    np.testing.assert_allclose(temp[1:, 0, 0], expected, rtol=1e-12)
+
+
+def test_latent_heat_holds_the_wire_on_its_plateau() -> None:
+    # From martensite at 60 degC, a face at 90 degC: the wire crosses As..Af (68..78)
+    # later with latent heat than without, ends austenite at the face temperature.
+    face = np.concatenate([np.full((1, *SHAPE.shape), 60.0), np.full((60, *SHAPE.shape), 90.0)])
+    latent_temp, latent_fraction = simulate_wire(_params(), face, RATE_HZ)
+    plain_temp, _ = simulate_wire(_params(latent_k=0.0), face, RATE_HZ)
+    assert latent_temp[0, 0, 0] == 60.0 and latent_fraction[0, 0, 0] == 0.0
+    assert np.all(np.diff(latent_fraction[:, 0, 0]) >= 0.0)
+    reach_latent = int(np.argmax(latent_temp[:, 0, 0] > 80.0))
+    reach_plain = int(np.argmax(plain_temp[:, 0, 0] > 80.0))
+    assert reach_latent > reach_plain + 1
+    assert latent_fraction[-1, 0, 0] == 1.0
+    assert latent_temp[-1, 0, 0] == pytest.approx(90.0, abs=1e-6)
+    # While transforming, the wire sits on the heating branch.
+    inside = (latent_fraction[:, 0, 0] > 0.05) & (latent_fraction[:, 0, 0] < 0.95)
+    assert inside.any()
+    np.testing.assert_allclose(latent_temp[inside, 0, 0],
+                               68.0 + 10.0 * latent_fraction[inside, 0, 0], atol=1e-9)
+
+
+def test_cooling_from_austenite_keeps_the_fraction_until_ms() -> None:
+    params = _params()
+    stage = WireStage(params, RATE_HZ)
+    stage.step(SHAPE.full(95.0))
+    for _ in range(50):
+        out = stage.step(SHAPE.full(95.0))
+    assert out.fraction[0, 0] == 1.0
+    for _ in range(50):            # 60 degC: inside the loop, below As, above Ms
+        out = stage.step(SHAPE.full(60.0))
+    assert out.fraction[0, 0] == 1.0
+    assert out.temp_c[0, 0] == pytest.approx(60.0, abs=1e-6)
+    for _ in range(200):
+        out = stage.step(SHAPE.full(20.0))
+    assert out.fraction[0, 0] == 0.0
+    assert out.temp_c[0, 0] == pytest.approx(20.0, abs=1e-6)
+
+
+def test_unknown_face_gives_nan_keeps_the_fraction_and_restarts_at_the_face() -> None:
+    stage = WireStage(_params(), RATE_HZ)
+    assert np.all(np.isnan(stage.step(SHAPE.full(math.nan)).fraction))
+    for _ in range(100):
+        stage.step(SHAPE.full(95.0))
+    gap = SHAPE.full(95.0)
+    gap[0, 1] = math.nan
+    out = stage.step(gap)
+    assert math.isnan(out.temp_c[0, 1]) and out.fraction[0, 1] == 1.0
+    assert out.temp_c[0, 0] == pytest.approx(95.0)
+    # Back at 60 degC: the last fraction (1) is inside the loop there and is kept.
+    back = SHAPE.full(95.0)
+    back[0, 1] = 60.0
+    out = stage.step(back)
+    assert out.temp_c[0, 1] == 60.0 and out.fraction[0, 1] == 1.0
+    with pytest.raises(ValueError):
+        out.temp_c[0, 0] = 1.0
+
+
+def test_project_into_loop_clips_between_the_branches() -> None:
+    params = _params()
+    temps = np.array([[30.0, 60.0, 73.0], [90.0, 47.0, 73.0]])
+    fraction = np.array([[1.0, 0.5, 0.0], [0.0, 1.0, 1.0]])
+    projected = project_into_loop(temps, fraction, params)
+    np.testing.assert_allclose(projected, [[0.0, 0.5, 0.5], [1.0, 0.5, 1.0]])
+
+
+@pytest.mark.parametrize('change', [
+    {'contact_time_s': np.zeros((2, 3))},
+    {'contact_time_s': np.full((2, 3), math.nan)},
+    {'contact_time_s': np.ones(3)},
+    {'latent_temp_k': -1.0},
+    {'ms_c': 40.0},                        # below Mf
+    {'as_c': 30.0},                        # below Mf
+    {'af_c': 50.0},                        # below Ms
+    {'mf_c': np.ones((3, 2))},             # wrong shape
+])
+def test_invalid_parameters_are_refused(change: dict[str, object]) -> None:
+    kwargs: dict[str, object] = {'contact_time_s': np.full((2, 3), 0.03)}
+    kwargs.update(change)
+    with pytest.raises(CalibrationError):
+        WireParams(**kwargs)  # type: ignore[arg-type]
+
+
+def test_simulate_wire_checks_the_shape() -> None:
+    with pytest.raises(ValueError, match='shape'):
+        simulate_wire(_params(), np.zeros((5, 3, 2)), RATE_HZ)
+    with pytest.raises(ValueError, match='rate_hz'):
+        WireStage(_params(), 0.0)
