@@ -4,6 +4,8 @@ Figures (medians of repeated measurements):
     estimator_step_us: one DynamicEstimator.step, every sample valid (valid mask checked),
         with the Peltier term (P, Q and V_S, e_ss != 0).
     estimator_step_faults_us: the same with faults: 2 dead segments, 1 held at a time.
+    estimator_thermal_step_us: one ThermalEstimator.step (eq. 23 then the wire stage), as
+        estimator_step_us.
     decimator_push_us: one Decimator.push of a 200 Hz report.
     identify_420s_s: identify() on a synthetic 420 s recording at 50 Hz (three regressors,
         one transient refinement: the default options).
@@ -25,6 +27,8 @@ from ted_array_driver.core.estimation import (
     discretise,
     simulate,
 )
+from ted_array_driver.core.estimation.thermal import ThermalEstimator
+from ted_array_driver.core.estimation.wire import wire_prior
 from ted_array_driver.core.geometry import DEFAULT_SHAPE
 from ted_array_driver.core.identification import IdentificationOptions, Recording, identify
 
@@ -75,6 +79,11 @@ def run() -> dict[str, float]:
     estimator.step(25.0, joule, seebeck, valid, peltier_w=peltier)
     figures = {'estimator_step_us': _per_call_us(
         lambda: estimator.step(25.0, joule, seebeck, valid, peltier_w=peltier), 2000, 25)}
+
+    thermal = ThermalEstimator(params, wire_prior())
+    thermal.step(25.0, joule, seebeck, valid, peltier_w=peltier)
+    figures['estimator_thermal_step_us'] = _per_call_us(
+        lambda: thermal.step(25.0, joule, seebeck, valid, peltier_w=peltier), 2000, 25)
 
     faulty = valid.copy()
     faulty[3, 5] = faulty[7, 0] = False   # dead: INVALID every step

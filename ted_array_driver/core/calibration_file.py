@@ -31,6 +31,17 @@ Pure (numpy, PyYAML); no ROS, no logging. Schema ``ted_array_calibration/1``::
       dynamic_samples: [[...]]  # consecutive sample pairs used (integers)
       method:          [[...]]  # equation_error | output_error | fallback
 
+The ``thermal`` estimator's wire stage adds a section, and with it the format becomes
+``ted_array_calibration/2`` (a file without it stays ``/1``, and both load)::
+
+    wire:                      # optional; the contact time of each segment's wire
+      contact_time_s: [[...]]  # C_wire / G, s, finite, > 0
+      method:         [[...]]  # fitted | bounded | prior (identification.wire_fit)
+      rms_c:          [[...]]  # wire stage against the reference, degC (.nan: no data)
+      prior_rms_c:    [[...]]  # the same with the data-sheet prior, degC
+
+Files without it give the ``thermal`` estimator the prior (core/estimation/wire.py).
+
 Q = i * duty * V_S, the Peltier work's input (see :mod:`ted_array_driver.core.estimation`), came
 after the first files: files without ``e_ss_c_per_w`` (and ``peltier_term``) still load, as
 the seed's model. :meth:`Calibration.save` always writes both. The format name stays
@@ -64,8 +75,11 @@ from ted_array_driver.core.errors import CalibrationError
 from ted_array_driver.core.estimation import SEED_ESTIMATION_RATE_HZ, EstimatorParams, seed_params
 from ted_array_driver.core.geometry import DEFAULT_SHAPE, ArrayShape
 from ted_array_driver.core.identification import FitMethod, Identification, PeltierTerm
+from ted_array_driver.core.identification.wire_fit import WireFit, WireFitMethod
 
 FORMAT = 'ted_array_calibration/1'
+#: The format of a file with a ``wire`` section.
+FORMAT_WIRE = 'ted_array_calibration/2'
 SEED_SOURCE = 'seed defaults'
 
 FloatArray = npt.NDArray[np.float64]
@@ -80,7 +94,11 @@ _QUALITY_KEYS = ('static_r2', 'static_rms_c', 'static_samples', 'peltier_term', 
                  'dynamic_rms_c', 'dynamic_samples', 'method')
 _OPTIONAL_QUALITY = ('peltier_term',)
 _TOP_KEYS = ('format', 'axes', 'segments_per_axis', 'rate_hz', 'provenance', 'parameters',
-             'quality')
+             'quality', 'wire')
+_OPTIONAL_TOP = ('quality', 'wire')
+_WIRE_FLOATS = ('contact_time_s', 'rms_c', 'prior_rms_c')
+_WIRE_KEYS = ('contact_time_s', 'method', 'rms_c', 'prior_rms_c')
+_WIRE_METHOD_NAMES = {method: method.name.lower() for method in WireFitMethod}
 _METHOD_NAMES = {method: method.name.lower() for method in FitMethod}
 _PELTIER_NAMES = {term: term.name.lower() for term in PeltierTerm}
 
@@ -179,6 +197,42 @@ class CalibrationQuality:
 
 
 @dataclass(frozen=True, eq=False)
+class WireCalibration:
+    """The wire stage's fitted contact times and how each was got (arrays (axes, segments)).
+
+    Attributes:
+        contact_time_s: C_wire / G, s, > 0.
+        method: :class:`~ted_array_driver.core.identification.wire_fit.WireFitMethod` codes.
+        rms_c, prior_rms_c: the wire stage against the reference with the result and with
+            the prior, degC (NaN: no data).
+    """
+
+    contact_time_s: FloatArray
+    method: CodeArray
+    rms_c: FloatArray
+    prior_rms_c: FloatArray
+
+    def __post_init__(self) -> None:
+        tau = np.array(self.contact_time_s, dtype=np.float64)
+        if tau.ndim != 2 or not np.all(np.isfinite(tau) & (tau > 0.0)):
+            raise CalibrationError('wire.contact_time_s must be a grid of finite values > 0')
+        object.__setattr__(self, 'contact_time_s', tau)
+        for name in ('rms_c', 'prior_rms_c'):
+            object.__setattr__(self, name, np.array(getattr(self, name), dtype=np.float64))
+        method = np.array(self.method, dtype=np.uint8)
+        if not np.all(np.isin(method, [int(m) for m in WireFitMethod])):
+            raise CalibrationError('wire.method holds an unknown code')
+        object.__setattr__(self, 'method', method)
+        if any(np.shape(getattr(self, n)) != tau.shape for n in _WIRE_KEYS):
+            raise CalibrationError('wire arrays must share one shape')
+
+    @classmethod
+    def from_fit(cls, fit: WireFit) -> WireCalibration:
+        """Keep what a :func:`~ted_array_driver.core.identification.wire_fit.fit_wire` found."""
+        return cls(fit.params.contact_time_s, fit.method, fit.rms_c, fit.prior_rms_c)
+
+
+@dataclass(frozen=True, eq=False)
 class Calibration:
     """Estimator parameters with their quality and provenance: the file the driver loads.
 
@@ -186,17 +240,31 @@ class Calibration:
         params: eq. 5 / eq. 23 parameters at ``params.rate_hz``.
         provenance: where they came from.
         quality: per-segment fit quality, or None (seed defaults).
+        wire: the wire stage's contact times, or None (the thermal estimator's prior).
 
     """
 
     params: EstimatorParams
     provenance: Provenance
     quality: CalibrationQuality | None = None
+    wire: WireCalibration | None = None
 
     def __post_init__(self) -> None:
         if self.quality is not None and self.quality.shape != self.params.shape:
             raise CalibrationError(f'quality shape {self.quality.shape} does not match the '
                                    f'parameters {self.params.shape}')
+        if self.wire is not None and self.wire.contact_time_s.shape != self.params.shape:
+            raise CalibrationError(f'wire shape {self.wire.contact_time_s.shape} does not '
+                                   f'match the parameters {self.params.shape}')
+
+    @property
+    def contact_time_s(self) -> FloatArray | None:
+        """The wire's fitted contact times, s, or None (no wire section: the prior)."""
+        return None if self.wire is None else self.wire.contact_time_s
+
+    def with_wire(self, wire: WireCalibration | None) -> Calibration:
+        """Return this calibration with the wire section replaced."""
+        return Calibration(self.params, self.provenance, self.quality, wire)
 
     @property
     def rate_hz(self) -> float:
@@ -268,13 +336,13 @@ class Calibration:
         params = self.params.at_rate(rate_hz)
         if params is self.params:
             return self
-        return Calibration(params, self.provenance, self.quality)
+        return Calibration(params, self.provenance, self.quality, self.wire)
 
     def to_document(self) -> dict[str, Any]:
         """Return the YAML document (plain Python types) of this calibration."""
         p = self.params
         document: dict[str, Any] = {
-            'format': FORMAT,
+            'format': FORMAT if self.wire is None else FORMAT_WIRE,
             'axes': self.shape[0],
             'segments_per_axis': self.shape[1],
             'rate_hz': float(p.rate_hz),
@@ -292,6 +360,12 @@ class Calibration:
             quality['peltier_term'] = [[_PELTIER_NAMES[PeltierTerm(int(c))] for c in row]
                                        for row in q.peltier_term]
             document['quality'] = {key: quality[key] for key in _QUALITY_KEYS}
+        w = self.wire
+        if w is not None:
+            wire: dict[str, Any] = {key: getattr(w, key).tolist() for key in _WIRE_FLOATS}
+            wire['method'] = [[_WIRE_METHOD_NAMES[WireFitMethod(int(c))] for c in row]
+                              for row in w.method]
+            document['wire'] = {key: wire[key] for key in _WIRE_KEYS}
         return document
 
     def to_yaml(self) -> str:
@@ -309,12 +383,15 @@ class Calibration:
         unknown = sorted(str(k) for k in set(document) - set(_TOP_KEYS))
         if unknown:
             raise CalibrationError(f'unknown key(s): {", ".join(unknown)}')
-        missing = [k for k in _TOP_KEYS if k != 'quality' and k not in document]
+        missing = [k for k in _TOP_KEYS if k not in _OPTIONAL_TOP and k not in document]
         if missing:
             raise CalibrationError(f'missing key(s): {", ".join(missing)}')
-        if document['format'] != FORMAT:
-            raise CalibrationError(
-                f'format is {document["format"]!r}, this software reads {FORMAT!r}')
+        if document['format'] not in (FORMAT, FORMAT_WIRE):
+            raise CalibrationError(f'format is {document["format"]!r}, this software reads '
+                                   f'{FORMAT!r} and {FORMAT_WIRE!r}')
+        if ('wire' in document) != (document['format'] == FORMAT_WIRE):
+            raise CalibrationError(f'a wire section needs format {FORMAT_WIRE!r}, and that '
+                                   'format needs one')
         found = (document['axes'], document['segments_per_axis'])
         if found != shape.shape:
             raise CalibrationError(f'shape {found[0]} x {found[1]} does not match the array '
@@ -347,7 +424,14 @@ class Calibration:
                 _code_grid('quality.peltier_term', q['peltier_term'], _PELTIER_NAMES, shape)
                 if 'peltier_term' in q else _peltier_from_params(params.e_ss_c_per_w))
             quality = CalibrationQuality(**values)
-        return cls(params, provenance, quality)
+        wire = None
+        if 'wire' in document:
+            w = _mapping('wire', document['wire'], _WIRE_KEYS)
+            arrays = {key: _grid(f'wire.{key}', w[key], shape) for key in _WIRE_FLOATS}
+            wire = WireCalibration(
+                method=_code_grid('wire.method', w['method'], _WIRE_METHOD_NAMES, shape),
+                **arrays)
+        return cls(params, provenance, quality, wire)
 
     @classmethod
     def load(cls, path: str | os.PathLike[str],
@@ -420,8 +504,9 @@ def _grid(name: str, value: Any, shape: ArrayShape) -> FloatArray:
     return np.array(rows, dtype=np.float64)
 
 
-def _code_grid(name: str, value: Any, names: Mapping[FitMethod, str] | Mapping[PeltierTerm, str],
-               shape: ArrayShape) -> CodeArray:
+def _code_grid(name: str, value: Any,
+               names: Mapping[FitMethod, str] | Mapping[PeltierTerm, str]
+               | Mapping[WireFitMethod, str], shape: ArrayShape) -> CodeArray:
     codes = {text: int(code) for code, text in names.items()}
     rows = _rows(name, value, shape)
     try:

@@ -10,9 +10,15 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ted_array_driver.core.calibration_file import Calibration
+from ted_array_driver.core.calibration_file import Calibration, WireCalibration
 from ted_array_driver.core.errors import CalibrationError
-from ted_array_driver.core.estimation import seed_params
+from ted_array_driver.core.estimation import (
+    DEFAULT_MAX_HOLD_S,
+    EstimatorParams,
+    seed_params,
+    simulate,
+)
+from ted_array_driver.core.estimation.wire import WireParams, wire_prior
 from ted_array_driver.core.geometry import ArrayShape
 from ted_array_driver.core.identification import (
     FitFailure,
@@ -21,6 +27,7 @@ from ted_array_driver.core.identification import (
     Recording,
     identify,
 )
+from ted_array_driver.core.identification.wire_fit import fit_wire
 
 
 def failure_items(identification: Identification) -> list[str]:
@@ -64,4 +71,22 @@ def calibrate_recording(recording: Recording, source: str, allow_partial: bool,
             '(--allow-partial keeps the seed values for them)')
     fallback = seed_params(ArrayShape(*recording.shape), recording.rate_hz) if items else None
     calibration = Calibration.from_identification(identification, source, fallback=fallback)
+    calibration = calibration.with_wire(fit_wire_stage(recording, calibration.params))
     return calibration, identification, items
+
+
+def fit_wire_stage(recording: Recording, params: EstimatorParams,
+                   prior: WireParams | None = None) -> WireCalibration:
+    """Fit the wire stage's contact times behind eq. 23's face over ``recording``.
+
+    The face is eq. 23 run open-loop with ``params`` on the recording's readings, as the
+    driver runs it; ``prior`` defaults to the data sheet's (Flexinol 70 degC, the driver's
+    default transformation temperatures). Never raises for lack of data: such a segment
+    keeps the prior, with its reason (:mod:`~ted_array_driver.core.identification.wire_fit`).
+    """
+    face = simulate(params, recording.heat_exchanger_c, recording.joule_a2,
+                    recording.seebeck_v, recording.usable, DEFAULT_MAX_HOLD_S,
+                    peltier_w=recording.peltier_w).temp_c
+    fit = fit_wire(face, recording.reference_c, recording.usable,
+                   prior or wire_prior(ArrayShape(*recording.shape)), recording.rate_hz)
+    return WireCalibration.from_fit(fit)

@@ -38,7 +38,6 @@ from ted_array_driver.core.estimation import (
     static_estimate,
 )
 from ted_array_driver.core.estimation.thermal import make_estimator
-from ted_array_driver.core.estimation.wire import WireParams, wire_prior
 from ted_array_driver.core.excitation import ExcitationProgram
 from ted_array_driver.core.geometry import SAMPLE_RATE_HZ, SEGMENTS_PER_AXIS, ArrayShape
 from ted_array_driver.core.protocol import (
@@ -128,7 +127,7 @@ class ArrayDriver:
     """
 
     def __init__(self, config: DriverConfig, params: EstimatorParams, now_s: float,
-                 wire: WireParams | None = None) -> None:
+                 contact_time_s: FloatArray | None = None) -> None:
         self.config = config
         self.shape = ArrayShape(config.axes, SEGMENTS_PER_AXIS)
         shape = self.shape.shape
@@ -161,9 +160,9 @@ class ArrayDriver:
         self.codec = Codec(config.axes, self.profile)
         self.assembler = ReportAssembler(config.axes, self.report_period_s)
         self.decimator = Decimator(self.host_factor, self.shape) if self.host_factor > 1 else None
-        seg = config.segments       # the wire prior's transformation temperatures: the alloy's
-        self.estimator = make_estimator(config.estimator, params, config.max_hold_s, wire or (
-            wire_prior(self.shape, (seg.mf_c, seg.ms_c, seg.as_c, seg.af_c))))
+        seg = config.segments       # the wire's transformation temperatures: the alloy's
+        self.estimator = make_estimator(config.estimator, params, config.max_hold_s, (
+            seg.mf_c, seg.ms_c, seg.as_c, seg.af_c), contact_time_s)
         self.params = params
         self.planner = SegmentPlanner(shape, config.segments)
         self.controller = TemperatureController(shape, config.control)

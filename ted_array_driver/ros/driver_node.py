@@ -18,12 +18,12 @@ comes up controlling as an unmanaged node would. Two threads while configured:
   report is in (plus the heartbeat every 20 ms), then publishes the cycle's messages: a
   cycle costs the executor nothing (handing each over through a guard condition cost its
   wait-set and task machinery ~15% of a core), nor does /clock (ros/clock_feed.py);
-* the executor thread serves the subscriptions, services, actions, parameters, the
-  transitions and the 1 Hz /diagnostics; woken per cycle only while an action waits.
+* the executor thread serves subscriptions, services, actions, parameters, transitions
+  and the 1 Hz /diagnostics; it is woken per cycle only while an action waits.
 
-Both reach the core only under one lock; the core itself is single-threaded code. Safety
-timing (staleness, watchdog feeding, action timeouts, /diagnostics) runs on the steady
-clock; stamps are the node's clock (sim time under ``use_sim_time``).
+Both reach the core only under one lock; the core is single-threaded code. Safety timing
+(staleness, watchdog, action timeouts, /diagnostics) runs on the steady clock; stamps are
+the node's clock (sim time under ``use_sim_time``).
 """
 
 from __future__ import annotations
@@ -55,7 +55,6 @@ from ted_array_driver.core.config import DRIVER_PARAMS, DriverConfig
 from ted_array_driver.core.cycle import HEARTBEAT_INTERVAL_S, ArrayDriver
 from ted_array_driver.core.cycle_state import CycleState
 from ted_array_driver.core.errors import CalibrationError, ConfigError, ProtocolError
-from ted_array_driver.core.estimation import EstimatorParams
 from ted_array_driver.core.geometry import SEGMENTS_PER_AXIS, ArrayShape
 from ted_array_driver.io.can_link import BusFactory, CanLink, open_bus
 from ted_array_driver.ros.actions import ExcitationServer, SetTendonsServer
@@ -176,8 +175,7 @@ class DriverNode(LifecycleNode):
         assert self.core is not None and self.link is not None and self.config is not None
         with self.lock:
             core = self.core
-            # Hold every tendon where it is: a goal given before deactivation does not move
-            # anything now.
+            # Hold every tendon: a goal given before deactivation moves nothing now.
             if self._newest is not None:
                 core.set_goals(np.arange(self.shape.axes), self._newest.hot_segments)
             frames = core.set_enabled(self.config.start_enabled)
@@ -213,7 +211,9 @@ class DriverNode(LifecycleNode):
     def _configure(self) -> None:
         """Build everything from the parameters; raise one of CONFIGURE_ERRORS on failure."""
         config = DriverConfig.from_parameters(self._owned_values())
-        core = ArrayDriver(config, self._load_calibration(config), time.monotonic())
+        calibration = self._load_calibration(config)
+        core = ArrayDriver(config, calibration.params, time.monotonic(),
+                           calibration.contact_time_s)
         frames = core.set_enabled(False)         # inactive: every board disabled
         logger = self.get_logger()
         link = CanLink(config.can, self._bus_factory, warn=logger.warn, error=logger.error)
@@ -297,15 +297,15 @@ class DriverNode(LifecycleNode):
     def _owned_values(self) -> dict[str, Any]:
         return {name: self.get_parameter(name).value for name in OWNED_PARAMETERS}
 
-    def _load_calibration(self, cfg: DriverConfig) -> EstimatorParams:
+    def _load_calibration(self, cfg: DriverConfig) -> Calibration:
         shape = ArrayShape(cfg.axes, SEGMENTS_PER_AXIS)
         if not cfg.calibration_file:
-            return Calibration.seed_default(shape, cfg.estimation_rate_hz).params
+            return Calibration.seed_default(shape, cfg.estimation_rate_hz)
         calibration = Calibration.load(cfg.calibration_file, shape)
         self.get_logger().info(
             f'calibration {cfg.calibration_file}: fitted at {calibration.rate_hz:g} Hz on '
             f'{calibration.provenance.source}')
-        return calibration.at_rate(cfg.estimation_rate_hz).params
+        return calibration.at_rate(cfg.estimation_rate_hz)
 
     # -- the control thread ---------------------------------------------------------------------
 

@@ -62,6 +62,7 @@ from ted_array_driver.core.identification import (
     PeltierTerm,
     Recording,
 )
+from ted_array_driver.core.identification.wire_fit import WireFitMethod
 from ted_array_driver.io.calibration_bag import BagData, read_bag
 from ted_array_driver.tools.cli import (
     EXIT_FAILED,
@@ -290,6 +291,18 @@ def _fit_lines(calibration: Calibration, fallback: Sequence[str]) -> list[str]:
     if fallback:
         lines.append(f'seed values kept (--allow-partial) for {len(fallback)} segments: '
                      f'{listed(fallback, 96)}')
+    wire = calibration.wire
+    if wire is not None:
+        counts = {m: int(np.count_nonzero(wire.method == m)) for m in WireFitMethod}
+        tau_ms = 1e3 * wire.contact_time_s
+        lines.append(f'wire contact time (estimator thermal): {tau_ms.min():.1f}..'
+                     f'{tau_ms.max():.1f} ms, ' + ', '.join(
+                         f'{m.name.lower()} {c}' for m, c in counts.items() if c))
+        simplified = [f'axis {a} segment {s}: {WireFitMethod(int(wire.method[a, s])).description}'
+                      for a, s in np.argwhere(wire.method != WireFitMethod.FITTED)]
+        if simplified:
+            lines.append(f'wire not fitted for {len(simplified)} segments: '
+                         f'{listed(simplified, 24)}')
     return lines
 
 

@@ -15,6 +15,7 @@ import numpy as np
 
 from ted_array_driver.core.arrays import BoolArray, CodeArray, FloatArray
 from ted_array_driver.core.calibration_file import Calibration
+from ted_array_driver.core.calibration_fit import fit_wire_stage
 from ted_array_driver.core.cycle_state import CycleState
 from ted_array_driver.core.excitation import ExcitationParams, ExcitationProgram
 from ted_array_driver.core.identification import Recording, identify
@@ -93,7 +94,9 @@ def recording(trace: Trace, noise_c: float = REFERENCE_NOISE_C, seed: int = 0) -
 
 def calibrate(trace: Trace, source: str = 'loopback excitation') -> Calibration:
     """Identify a per-segment calibration from an excitation trace."""
-    return Calibration.from_identification(identify(recording(trace)), source)
+    data = recording(trace)
+    calibration = Calibration.from_identification(identify(data), source)
+    return calibration.with_wire(fit_wire_stage(data, calibration.params))
 
 
 def cycle_goals(loop: Loopback, seconds: float, period_s: float = 8.0,

@@ -32,8 +32,10 @@ from rosbags.typesys.store import Typestore
 import ted_array_driver
 from ted_array_driver.core.calibration_file import Calibration
 from ted_array_driver.core.estimation import seed_params
+from ted_array_driver.core.estimation.wire import prior_contact_time_s
 from ted_array_driver.core.geometry import ArrayShape
 from ted_array_driver.core.identification import FitMethod, PeltierTerm
+from ted_array_driver.core.identification.wire_fit import WireFitMethod
 
 HELPER = Path(__file__).resolve().parents[1] / 'calibration_bags.py'
 RESTLESS = ((0, 5), (1, 2))
@@ -99,6 +101,19 @@ def test_the_file_names_the_bag_the_rate_and_the_software(calibrated: Calibrated
     assert re.match(r'\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d\+00:00$', loaded.provenance.created)
     assert loaded.rate_hz == RATE_HZ
     assert 'e_ss_c_per_w:' in calibrated.output.read_text()
+
+
+def test_the_wire_stage_finds_no_lag_in_a_bag_of_eq23_alone(calibrated: Calibrated) -> None:
+    # The synthetic reference is eq. 23 itself: no wire lags it, so every segment whose
+    # data shows transients is held at the shortest contact time, the others at the prior.
+    loaded = Calibration.load(calibrated.output)
+    assert loaded.wire is not None
+    method = loaded.wire.method
+    assert np.all(np.isin(method, [WireFitMethod.BOUNDED, WireFitMethod.PRIOR]))
+    bounded = method == WireFitMethod.BOUNDED
+    assert bounded.any()
+    assert_allclose(loaded.wire.contact_time_s[bounded], 0.4 * prior_contact_time_s())
+    assert 'wire contact time (estimator thermal)' in calibrated.run.out
 
 
 def test_stdout_summarises_the_fit_and_lists_the_worst_segments(calibrated: Calibrated) -> None:

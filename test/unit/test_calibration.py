@@ -14,9 +14,11 @@ from numpy.testing import assert_allclose, assert_array_equal
 import ted_array_driver
 from ted_array_driver.core.calibration_file import (
     FORMAT,
+    FORMAT_WIRE,
     Calibration,
     CalibrationQuality,
     Provenance,
+    WireCalibration,
 )
 from ted_array_driver.core.errors import CalibrationError
 from ted_array_driver.core.estimation import discretise, seed_params
@@ -29,6 +31,7 @@ from ted_array_driver.core.identification import (
     PeltierTerm,
     StaticFit,
 )
+from ted_array_driver.core.identification.wire_fit import WireFitMethod
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
 SHAPE = DEFAULT_SHAPE.shape
@@ -325,3 +328,52 @@ def test_a_calibration_from_identification_names_unfitted_segments(tmp_path) -> 
     path = tmp_path / 'fitted.yaml'
     calibration.save(path)
     assert_same(Calibration.load(path), calibration)
+
+
+def with_wire(calibration: Calibration) -> Calibration:
+    rng = np.random.default_rng(3)
+    method = np.full(SHAPE, WireFitMethod.FITTED, dtype=np.uint8)
+    method[1, 1] = WireFitMethod.PRIOR
+    method[2, 2] = WireFitMethod.BOUNDED
+    rms = rng.uniform(0.2, 0.4, SHAPE)
+    rms[1, 1] = math.nan
+    return calibration.with_wire(WireCalibration(
+        rng.uniform(0.02, 0.03, SHAPE), method, rms, rms + 0.01))
+
+
+def test_a_wire_section_round_trips_as_format_2_and_format_1_stays_without(tmp_path) -> None:
+    path = tmp_path / 'wire.yaml'
+    calibration = with_wire(fitted_calibration())
+    calibration.save(path)
+    document = yaml.safe_load(path.read_text())
+    assert document['format'] == FORMAT_WIRE and list(document['wire']) == [
+        'contact_time_s', 'method', 'rms_c', 'prior_rms_c']
+    loaded = Calibration.load(path)
+    assert_same(loaded, calibration)
+    assert loaded.wire is not None and calibration.wire is not None
+    assert_array_equal(loaded.contact_time_s, calibration.wire.contact_time_s)
+    assert_array_equal(loaded.wire.method, calibration.wire.method)
+    assert_allclose(loaded.wire.rms_c, calibration.wire.rms_c, equal_nan=True)
+    # at_rate keeps the wire (continuous time constants); without it, format 1.
+    assert loaded.at_rate(100.0).contact_time_s is loaded.contact_time_s
+    fitted_calibration().save(path)
+    assert yaml.safe_load(path.read_text())['format'] == FORMAT
+    assert Calibration.load(path).contact_time_s is None
+
+
+@pytest.mark.parametrize(('edit', 'message'), [
+    (lambda d: d.update(format=FORMAT), 'wire section needs format'),
+    (lambda d: d.pop('wire'), 'that format needs one'),
+    (lambda d: d['wire']['contact_time_s'][0].__setitem__(0, 0.0), 'contact_time_s'),
+    (lambda d: d['wire']['contact_time_s'][0].__setitem__(0, '.nan'), 'not a number'),
+    (lambda d: d['wire']['method'][0].__setitem__(0, 'guessed'), 'wire.method'),
+    (lambda d: d['wire'].pop('rms_c'), 'missing: rms_c'),
+])
+def test_a_corrupt_wire_section_is_refused(tmp_path, edit, message) -> None:
+    path = tmp_path / 'wire.yaml'
+    with_wire(fitted_calibration()).save(path)
+    document = yaml.safe_load(path.read_text())
+    edit(document)
+    path.write_text(yaml.safe_dump(document))
+    with pytest.raises(CalibrationError, match=message):
+        Calibration.load(path)

@@ -43,10 +43,17 @@ def test_the_wire_follows_the_face_and_shares_its_status() -> None:
 def test_shapes_and_names_are_checked() -> None:
     with pytest.raises(ValueError, match='shape'):
         ThermalEstimator(seed_params(SHAPE, 50.0), wire_prior(ArrayShape(3, 3)))
+    alloy = (42.0, 52.0, 68.0, 78.0)
     with pytest.raises(ValueError, match='estimator'):
-        make_estimator('kalman', seed_params(SHAPE, 50.0), 0.1, wire_prior(SHAPE))
-    assert isinstance(make_estimator('arx', seed_params(SHAPE, 50.0), 0.1, wire_prior(SHAPE)),
+        make_estimator('kalman', seed_params(SHAPE, 50.0), 0.1, alloy)
+    assert isinstance(make_estimator('arx', seed_params(SHAPE, 50.0), 0.1, alloy),
                       DynamicEstimator)
+    # The calibration's contact times reach the wire stage; the alloy's temperatures too.
+    thermal = make_estimator('thermal', seed_params(SHAPE, 50.0), 0.1, (40.0, 50.0, 66.0, 76.0),
+                             SHAPE.full(0.05))
+    assert isinstance(thermal, ThermalEstimator)
+    np.testing.assert_array_equal(thermal.wire.params.contact_time_s, SHAPE.full(0.05))
+    assert np.all(thermal.wire.params.as_c == 66.0)
 
 
 def _worst_error(estimator: str) -> tuple[float, float]:

@@ -132,3 +132,17 @@ def test_simulate_wire_checks_the_shape() -> None:
         simulate_wire(_params(), np.zeros((5, 3, 2)), RATE_HZ)
     with pytest.raises(ValueError, match='rate_hz'):
         WireStage(_params(), 0.0)
+
+
+def test_the_in_place_path_equals_the_masked_rule() -> None:
+    rng = np.random.default_rng(7)
+    params = WireParams(rng.uniform(0.02, 0.04, SHAPE.shape), SHAPE.full(28.7))
+    fast, masked = WireStage(params, RATE_HZ), WireStage(params, RATE_HZ)
+    face = np.repeat(rng.uniform(20.0, 110.0, (40, *SHAPE.shape)), 6, axis=0)
+    for row in face:
+        a = fast.step(row)
+        masked._masked_step(row)            # the general rule, every step
+        b = masked.output
+        np.testing.assert_allclose(a.temp_c, b.temp_c, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(a.fraction, b.fraction, rtol=0, atol=1e-12)
+    assert fast._all_known

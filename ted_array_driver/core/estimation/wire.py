@@ -184,6 +184,11 @@ class WireStage:
         p = params
         self._heat_span = p.af_c - p.as_c + p.latent_temp_k
         self._cool_span = p.ms_c - p.mf_c + p.latent_temp_k
+        self._gain = 1.0 - self._a
+        self._heat_rate = 1.0 / self._heat_span
+        self._cool_rate = 1.0 / self._cool_span
+        self._all_known = False
+        self._buffers = tuple(np.empty(shape) for _ in range(3))
         self._temp = np.full(shape, math.nan)
         self._fraction = np.zeros(shape)
         self._out_temp = np.full(shape, math.nan)
@@ -203,12 +208,48 @@ class WireStage:
         """Forget every segment's state (the next finite face restarts it)."""
         self._known[:] = False
         self._seen[:] = False
+        self._all_known = False
         self._fraction[:] = 0.0
         self._out_temp[:] = math.nan
         self._out_fraction[:] = math.nan
 
     def step(self, face_c: FloatArray) -> WireOutput:
         """Advance one estimation step with the face estimate ``face_c`` (NaN: unknown)."""
+        if self._all_known and math.isfinite(float(np.sum(face_c))):
+            self._fast_step(face_c)
+        else:
+            self._masked_step(face_c)
+        return self._out
+
+    def _fast_step(self, face_c: FloatArray) -> None:
+        """Every segment known and its face finite: the update in place, no allocation.
+
+        The state lies inside the loop and the heating branch's fraction at an enthalpy is
+        never above the cooling branch's (mf <= as, ms <= af), so the rule of the module
+        docstring is a clip of the fraction between the two: ``min(max(xi, rising),
+        falling)``.
+        """
+        p = self.params
+        temp, xi = self._temp, self._fraction
+        enthalpy, rising, falling = self._buffers
+        np.subtract(face_c, temp, out=enthalpy)
+        enthalpy *= self._gain
+        enthalpy += temp                                  # the sensible update T*
+        np.multiply(p.latent_temp_k, xi, out=rising)
+        enthalpy += rising                                # H = T* + (L / c_p) xi
+        np.subtract(enthalpy, p.as_c, out=rising)
+        rising *= self._heat_rate
+        np.subtract(enthalpy, p.mf_c, out=falling)
+        falling *= self._cool_rate
+        np.maximum(xi, rising, out=xi)
+        np.minimum(xi, falling, out=xi)
+        np.clip(xi, 0.0, 1.0, out=xi)
+        np.multiply(p.latent_temp_k, xi, out=rising)
+        np.subtract(enthalpy, rising, out=temp)
+        np.copyto(self._out_temp, temp)
+        np.copyto(self._out_fraction, xi)
+
+    def _masked_step(self, face_c: FloatArray) -> None:
         p = self.params
         finite: BoolArray = np.isfinite(face_c)
         start = finite & ~self._known
@@ -230,7 +271,7 @@ class WireStage:
         self._seen |= finite
         np.copyto(self._out_temp, np.where(finite, temp, math.nan))
         np.copyto(self._out_fraction, np.where(self._seen, self._fraction, math.nan))
-        return self._out
+        self._all_known = bool(finite.all())
 
 
 def simulate_wire(params: WireParams, face_c: npt.ArrayLike,

@@ -4,8 +4,11 @@ The face estimate (eq. 23 run open-loop over the recording, with the segment's f
 parameters) drives :class:`~ted_array_driver.core.estimation.wire.WireStage` at a grid of
 contact times around the prior, and the grid point with the lowest mean fourth power of
 the error against the reference thermocouple wins, refined by a parabola through it and its
-neighbours (in log tau). The fourth power weights the reversal transients, where the lag
-shows and where the maximum error is made, over the long plateaus.
+neighbours (in log tau). The error counts only in the transients, where the lag shows and
+the maximum error is made: from a sample where the reference moves faster than 20 K/s to
+0.2 s after. Over the whole recording the long plateaus, which eq. 23 (fitted to the wire
+already) follows without any wire stage, would pull the fit toward too short a lag: on the
+simulated hand that fit took the goal run's maximum error from 2.9 to 3.4-3.7 degC.
 
 Identification degrades gracefully, never refuses: a segment whose recording has too few
 fast transients to show the lag keeps the prior (:attr:`WireFitMethod.PRIOR`), one whose
@@ -31,6 +34,8 @@ GRID_FACTORS = np.geomspace(0.4, 2.5, 15)
 FINE_POINTS = 9
 #: A reference moving faster than this is a transient that shows the lag, K/s.
 FAST_RATE_K_PER_S = 20.0
+#: How long after a fast sample the error still counts, s.
+TRANSIENT_WINDOW_S = 0.2
 #: Fast samples a segment needs for its contact time to be fitted.
 MIN_FAST_SAMPLES = 20
 
@@ -158,20 +163,25 @@ def fit_wire(face_c: npt.ArrayLike, reference_c: npt.ArrayLike, usable: npt.Arra
     if use.shape != face.shape:
         raise ValueError(f'usable must have shape {face.shape}, got {use.shape}')
     use = use & np.isfinite(face) & np.isfinite(ref)
+    with np.errstate(invalid='ignore'):
+        moving = np.abs(np.diff(ref, axis=0)) * rate_hz > FAST_RATE_K_PER_S
+    fast = moving & use[1:] & use[:-1]
+    transient = np.zeros_like(use)
+    for lag in range(1, max(1, round(TRANSIENT_WINDOW_S * rate_hz)) + 1):
+        transient[lag:] |= fast[:fast.shape[0] - lag + 1]
+    weighted = use & transient
     # A coarse pass over the whole range, then a fine one around each segment's best.
     coarse = np.broadcast_to(np.log(GRID_FACTORS)[:, None, None],
                              (GRID_FACTORS.size, axes, segs))
-    log_best, edge = _best(coarse, _cost(prior, coarse, face, ref, use, rate_hz))
+    log_best, edge = _best(coarse, _cost(prior, coarse, face, ref, weighted, rate_hz))
     step = float(np.log(GRID_FACTORS[1] / GRID_FACTORS[0]))
     fine = log_best[None] + np.linspace(-step, step, FINE_POINTS)[:, None, None]
-    refined, _ = _best(fine, _cost(prior, fine, face, ref, use, rate_hz))
+    refined, _ = _best(fine, _cost(prior, fine, face, ref, weighted, rate_hz))
     log_best = np.where(edge, log_best, refined)
     method = np.full((axes, segs), WireFitMethod.FITTED, dtype=np.uint8)
     method[edge] = WireFitMethod.BOUNDED
-    with np.errstate(invalid='ignore'):
-        rate = np.abs(np.diff(ref, axis=0)) * rate_hz
-    fast = np.sum((rate > FAST_RATE_K_PER_S) & use[1:] & use[:-1], axis=0)
-    weak = fast < MIN_FAST_SAMPLES
+    fast_samples = fast.sum(axis=0)
+    weak = fast_samples < MIN_FAST_SAMPLES
     log_best = np.where(weak, 0.0, log_best)
     method[weak] = WireFitMethod.PRIOR
     params = prior.with_contact_time(prior.contact_time_s * np.exp(log_best))
@@ -186,4 +196,4 @@ def fit_wire(face_c: npt.ArrayLike, reference_c: npt.ArrayLike, usable: npt.Arra
     return WireFit(params=params, method=method, rms_c=rms(sum2), prior_rms_c=rms(prior2),
                    max_c=np.where(nothing, np.nan, worst),
                    prior_max_c=np.where(nothing, np.nan, prior_worst),
-                   fast_samples=np.asarray(fast, dtype=np.int64))
+                   fast_samples=np.asarray(fast_samples, dtype=np.int64))

@@ -1,0 +1,60 @@
+"""Both estimators against the sim's truth on three plants (ted_array_sim.experiments.estimators).
+
+Each plant calibrated from its own excitation (the default one: the shipped file), then a
+goal-cycling run of 128 s with reversals at full duty on all 12 tendons, both estimators
+replayed over its readings. Figures, degC unless said:
+
+- estimate_thermal_rms_c, _p99_c, _max_c: the thermal estimator on the default plant;
+- estimate_arx_rms_c, _p99_c, _max_c: eq. 23 (the seed's) on the same readings;
+- estimate_thermal_variants_rms_c, _max_c and estimate_arx_variants_rms_c, _max_c: the
+  worst over the three plants;
+- fraction_rms, contraction_rms: the thermal estimator's austenite fraction per segment and
+  the tendon's contraction (share of its full stroke), the worst over the three plants.
+
+Run: ``python -m bench bench_estimators`` (about two and a half minutes: two excitations).
+"""
+
+from __future__ import annotations
+
+from ted_array_sim.experiments.estimators import (
+    PLANTS,
+    errors,
+    goal_run,
+    plant_calibration,
+    replay,
+)
+
+
+def run() -> dict[str, float]:
+    figures: dict[str, float] = {}
+    worst = {key: 0.0 for key in ('thermal_rms', 'thermal_max', 'arx_rms', 'arx_max',
+                                  'fraction', 'contraction')}
+    for name in PLANTS:
+        calibration = plant_calibration(name)
+        trace = goal_run(name, calibration)
+        result = replay(trace, calibration)
+        arx = errors(trace, result.arx_c)
+        thermal = errors(trace, result.thermal_c, result.fraction)
+        print(f'   {name}: arx rms {arx.rms_c:.3f} p99 {arx.p99_c:.3f} max {arx.max_c:.3f}; '
+              f'thermal rms {thermal.rms_c:.3f} p99 {thermal.p99_c:.3f} max '
+              f'{thermal.max_c:.3f}; fraction rms {thermal.fraction_rms:.4f}, contraction '
+              f'rms {thermal.contraction_rms:.4f}', flush=True)
+        if name == 'default':
+            for label, e in (('thermal', thermal), ('arx', arx)):
+                figures[f'estimate_{label}_rms_c'] = e.rms_c
+                figures[f'estimate_{label}_p99_c'] = e.p99_c
+                figures[f'estimate_{label}_max_c'] = e.max_c
+        for key, value in (('thermal_rms', thermal.rms_c), ('thermal_max', thermal.max_c),
+                           ('arx_rms', arx.rms_c), ('arx_max', arx.max_c),
+                           ('fraction', thermal.fraction_rms),
+                           ('contraction', thermal.contraction_rms)):
+            worst[key] = max(worst[key], value)
+    figures.update({
+        'estimate_thermal_variants_rms_c': worst['thermal_rms'],
+        'estimate_thermal_variants_max_c': worst['thermal_max'],
+        'estimate_arx_variants_rms_c': worst['arx_rms'],
+        'estimate_arx_variants_max_c': worst['arx_max'],
+        'fraction_rms': worst['fraction'],
+        'contraction_rms': worst['contraction'],
+    })
+    return figures
