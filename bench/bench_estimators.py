@@ -6,10 +6,13 @@ replayed over its readings. Figures, degC unless said:
 
 - estimate_thermal_rms_c, _p99_c, _max_c: the thermal estimator on the default plant;
 - estimate_arx_rms_c, _p99_c, _max_c: eq. 23 (the seed's) on the same readings;
-- estimate_thermal_variants_rms_c, _max_c and estimate_arx_variants_rms_c, _max_c: the
-  worst over the three plants;
+- estimate_variants_rms_c, _max_c (the thermal estimator, the driver's default) and
+  estimate_arx_variants_rms_c, _max_c: the worst over the three plants;
 - fraction_rms, contraction_rms: the thermal estimator's austenite fraction per segment and
-  the tendon's contraction (share of its full stroke), the worst over the three plants.
+  the tendon's contraction (share of its full stroke), the worst over the three plants;
+- phase_wrong_calls_per_1000, phase_wrong_calls_arx_per_1000: the driver's phase calls on
+  the default plant that the truth contradicts (experiments.estimators), with each
+  estimator in the loop.
 
 Run: ``python -m bench bench_estimators`` (about two and a half minutes: two excitations).
 """
@@ -20,6 +23,7 @@ from ted_array_sim.experiments.estimators import (
     PLANTS,
     errors,
     goal_run,
+    phase_wrong_calls_per_1000,
     plant_calibration,
     replay,
 )
@@ -40,6 +44,9 @@ def run() -> dict[str, float]:
               f'{thermal.max_c:.3f}; fraction rms {thermal.fraction_rms:.4f}, contraction '
               f'rms {thermal.contraction_rms:.4f}', flush=True)
         if name == 'default':
+            figures['phase_wrong_calls_per_1000'] = phase_wrong_calls_per_1000(trace)
+            figures['phase_wrong_calls_arx_per_1000'] = phase_wrong_calls_per_1000(
+                goal_run(name, calibration, estimator='arx'))
             for label, e in (('thermal', thermal), ('arx', arx)):
                 figures[f'estimate_{label}_rms_c'] = e.rms_c
                 figures[f'estimate_{label}_p99_c'] = e.p99_c
@@ -50,8 +57,8 @@ def run() -> dict[str, float]:
                            ('contraction', thermal.contraction_rms)):
             worst[key] = max(worst[key], value)
     figures.update({
-        'estimate_thermal_variants_rms_c': worst['thermal_rms'],
-        'estimate_thermal_variants_max_c': worst['thermal_max'],
+        'estimate_variants_rms_c': worst['thermal_rms'],
+        'estimate_variants_max_c': worst['thermal_max'],
         'estimate_arx_variants_rms_c': worst['arx_rms'],
         'estimate_arx_variants_max_c': worst['arx_max'],
         'fraction_rms': worst['fraction'],

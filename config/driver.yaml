@@ -14,7 +14,7 @@
     axes: 12                    # boards on the bus, one per tendon
     estimation_rate_hz: 50.0    # the seed's 50 Hz; 200 Hz supported (CAN FD)
     calibration_file: ''        # per-segment calibration YAML; '' = the seed's values
-    estimator: arx              # arx (eq. 23) | thermal (eq. 23 + the wire's lag and latent heat)
+    estimator: thermal          # thermal (eq. 23, then the wire's lag and latent heat) | arx (eq. 23)
     heat_exchanger_board: 0     # the board wired to the heat-exchanger thermocouple
     max_hold_s: 0.1             # bridge reading gaps up to this long with the model
     board_timeout_s: 0.1        # no data for this long: the board is stale, its outputs zeroed

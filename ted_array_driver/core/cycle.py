@@ -543,19 +543,21 @@ class ArrayDriver:
             self._excitation_step += 1
             if self._excitation_step >= program.steps:
                 self._excitation = None
-        # The temperatures that decide about heating: the dynamic estimate, and the feedback
-        # in use if it is another (the hottest wins). Not the static estimate in dynamic mode:
-        # in a heating transient it reads 20-50 degC above the wire (the seed's reason for
-        # eq. 23) and would stop heating far below the limit.
+        # The temperatures that decide about heating (the hottest wins) and cooling: the
+        # dynamic estimate, eq. 23's face (under the wire: hotter while heating, colder while
+        # cooling), and the feedback in use if it is another. Not the static estimate in
+        # dynamic mode: in a heating transient it reads 20-50 degC above the wire (the seed's
+        # reason for eq. 23) and would stop heating far below the limit.
+        face_c = self.estimator.face_c
         if cfg.feedback == 'static':
             # The static estimate needs this cycle's reading; a bridged gap has only the
             # dynamic one.
             guard = np.where(np.isfinite(static_c), static_c, dynamic_c)
-            temps: tuple[FloatArray, ...] = (dynamic_c, guard)
+            temps: tuple[FloatArray, ...] = (dynamic_c, face_c, guard)
         elif cfg.feedback == 'reference':
-            temps = (dynamic_c, feedback_c)
+            temps = (dynamic_c, face_c, feedback_c)
         else:
-            temps = (dynamic_c,)
+            temps = (dynamic_c, face_c)
         # Heating on a held estimate: no more than the last valid cycle commanded, and only
         # while the gap is at most HELD_HEATING_STEPS readings long (class docstring).
         held = estimate.status == SegmentStatus.HELD

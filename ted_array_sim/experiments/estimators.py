@@ -11,8 +11,8 @@ The plants (:data:`PLANTS`):
 
 The last two are calibrated here from their own excitation (``excite`` with program seed
 2, then ``calibration_loop.calibrate``: eq. 5 and eq. 23, then the wire's contact times).
-Each plant then runs :func:`goal_run` with the driver's default estimator (eq. 23) and the
-estimators are replayed over the run's readings (``replay``): the same inputs for both.
+Each plant then runs :func:`goal_run` with the driver's default estimator (``thermal``) and
+the estimators are replayed over the run's readings (``replay``): the same inputs for both.
 
 Errors against the truth (:func:`errors`): over samples with a valid reading and a truth in
 40..100 degC after the first 2 s; the fraction and the contraction (the tendon's mean
@@ -34,6 +34,7 @@ from ted_array_driver.core.calibration_file import Calibration
 from ted_array_driver.core.estimation import simulate
 from ted_array_driver.core.estimation.wire import simulate_wire, wire_prior
 from ted_array_driver.core.geometry import ArrayShape
+from ted_array_driver.core.segments import Phase
 from ted_array_sim.experiments.calibration_loop import Trace, calibrate, cycle_goals, excite
 from ted_array_sim.experiments.hand import CALIBRATION_FILE, SIM_SEED
 from ted_array_sim.loopback import Loopback, default_driver_config
@@ -137,6 +138,17 @@ def errors(trace: Trace, estimate_c: FloatArray, fraction: FloatArray | None = N
     return dataclasses.replace(
         result, fraction_rms=float(np.sqrt(np.mean(fraction_err ** 2))),
         contraction_rms=float(np.sqrt(np.mean(contraction_err ** 2))))
+
+
+def phase_wrong_calls_per_1000(trace: Trace) -> float:
+    """Return the driver's wrong phase calls per 1000 calls over the run.
+
+    A call is a sample reported HOT or COLD; it is wrong when reported HOT while the wire's
+    true austenite fraction is below 0.9, or COLD while it is above 0.1.
+    """
+    hot, cold = trace.phase == Phase.HOT, trace.phase == Phase.COLD
+    wrong = (hot & (trace.austenite < 0.9)) | (cold & (trace.austenite > 0.1))
+    return 1000.0 * float(wrong.sum()) / max(1, int((hot | cold).sum()))
 
 
 def main(argv: list[str] | None = None) -> int:

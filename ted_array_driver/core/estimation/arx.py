@@ -167,6 +167,11 @@ class DynamicEstimator:
     output = ReadOnly[EstimatorOutput](
         '_output', 'Views of the latest estimate, status and hold ages.')
 
+    @property
+    def face_c(self) -> FloatArray:
+        """The estimate read as the TED's top face (the thermal estimator's first stage)."""
+        return self._output.temp_c
+
     def state(self) -> EstimatorState:
         """Return a copy of the state, for inspection or :meth:`set_state`."""
         latest = self._rows[self._latest]
