@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from ted_array_driver.core.arrays import FloatArray
+from ted_array_driver.core.calibration_file import WireCalibration
 from ted_array_driver.core.config import DriverConfig, load_parameter_file
 from ted_array_driver.core.cycle import HEARTBEAT_INTERVAL_S, ArrayDriver
 from ted_array_driver.core.cycle_state import CycleState
@@ -37,7 +37,7 @@ class Loopback:
 
     def __init__(self, config: DriverConfig | None = None,
                  params: EstimatorParams | None = None,
-                 contact_time_s: FloatArray | None = None, **sim_kwargs: Any) -> None:
+                 wire: WireCalibration | None = None, **sim_kwargs: Any) -> None:
         self.config = config or default_driver_config()
         shape = ArrayShape(self.config.axes, SEGMENTS_PER_AXIS)
         profile = Profile.FD if self.config.can.fd else Profile.CLASSIC
@@ -45,7 +45,7 @@ class Loopback:
         self.sim = Simulation(profile=profile, **sim_kwargs)
         self.driver = ArrayDriver(
             self.config, params or seed_params(shape, self.config.estimation_rate_hz),
-            self.sim.time_s, contact_time_s)
+            self.sim.time_s, wire)
         self.states: list[CycleState] = []
         self.keep_states = True
         self._next_heartbeat_s = 0.0

@@ -34,11 +34,13 @@ Pure (numpy, PyYAML); no ROS, no logging. Schema ``ted_array_calibration/1``::
 The ``thermal`` estimator's wire stage adds a section, and with it the format becomes
 ``ted_array_calibration/2`` (a file without it stays ``/1``, and both load)::
 
-    wire:                      # optional; the contact time of each segment's wire
-      contact_time_s: [[...]]  # C_wire / G, s, finite, > 0
-      method:         [[...]]  # fitted | bounded | prior (identification.wire_fit)
-      rms_c:          [[...]]  # wire stage against the reference, degC (.nan: no data)
-      prior_rms_c:    [[...]]  # the same with the data-sheet prior, degC
+    wire:                      # optional; each segment's wire
+      contact_time_s:  [[...]] # C_wire / G, s, finite, > 0
+      heating_shift_c: [[...]] # As, Af from the driver's as_c, af_c, degC, finite
+      cooling_shift_c: [[...]] # Mf, Ms from the driver's mf_c, ms_c, degC, finite
+      method:          [[...]] # fitted | bounded | prior (identification.wire_fit)
+      rms_c:           [[...]] # wire stage against the reference, degC (.nan: no data)
+      prior_rms_c:     [[...]] # the same with the data-sheet prior, degC
 
 Files without it give the ``thermal`` estimator the prior (core/estimation/wire.py).
 
@@ -73,6 +75,7 @@ from ted_array_driver import __version__
 from ted_array_driver.core.atomic_write import atomic_write_text
 from ted_array_driver.core.errors import CalibrationError
 from ted_array_driver.core.estimation import SEED_ESTIMATION_RATE_HZ, EstimatorParams, seed_params
+from ted_array_driver.core.estimation.wire import WireParams
 from ted_array_driver.core.geometry import DEFAULT_SHAPE, ArrayShape
 from ted_array_driver.core.identification import FitMethod, Identification, PeltierTerm
 from ted_array_driver.core.identification.wire_fit import WireFit, WireFitMethod
@@ -96,8 +99,9 @@ _OPTIONAL_QUALITY = ('peltier_term',)
 _TOP_KEYS = ('format', 'axes', 'segments_per_axis', 'rate_hz', 'provenance', 'parameters',
              'quality', 'wire')
 _OPTIONAL_TOP = ('quality', 'wire')
-_WIRE_FLOATS = ('contact_time_s', 'rms_c', 'prior_rms_c')
-_WIRE_KEYS = ('contact_time_s', 'method', 'rms_c', 'prior_rms_c')
+_WIRE_FLOATS = ('contact_time_s', 'heating_shift_c', 'cooling_shift_c', 'rms_c', 'prior_rms_c')
+_WIRE_KEYS = ('contact_time_s', 'heating_shift_c', 'cooling_shift_c', 'method', 'rms_c',
+              'prior_rms_c')
 _WIRE_METHOD_NAMES = {method: method.name.lower() for method in WireFitMethod}
 _METHOD_NAMES = {method: method.name.lower() for method in FitMethod}
 _PELTIER_NAMES = {term: term.name.lower() for term in PeltierTerm}
@@ -202,12 +206,16 @@ class WireCalibration:
 
     Attributes:
         contact_time_s: C_wire / G, s, > 0.
+        heating_shift_c, cooling_shift_c: the fitted As, Af and Mf, Ms from the data sheet's
+            (the fit's prior), degC; the driver adds them to its own ``as_c`` .. ``ms_c``.
         method: :class:`~ted_array_driver.core.identification.wire_fit.WireFitMethod` codes.
         rms_c, prior_rms_c: the wire stage against the reference with the result and with
             the prior, degC (NaN: no data).
     """
 
     contact_time_s: FloatArray
+    heating_shift_c: FloatArray
+    cooling_shift_c: FloatArray
     method: CodeArray
     rms_c: FloatArray
     prior_rms_c: FloatArray
@@ -217,8 +225,10 @@ class WireCalibration:
         if tau.ndim != 2 or not np.all(np.isfinite(tau) & (tau > 0.0)):
             raise CalibrationError('wire.contact_time_s must be a grid of finite values > 0')
         object.__setattr__(self, 'contact_time_s', tau)
-        for name in ('rms_c', 'prior_rms_c'):
+        for name in ('heating_shift_c', 'cooling_shift_c', 'rms_c', 'prior_rms_c'):
             object.__setattr__(self, name, np.array(getattr(self, name), dtype=np.float64))
+        if not np.all(np.isfinite(self.heating_shift_c) & np.isfinite(self.cooling_shift_c)):
+            raise CalibrationError('wire shifts must be finite')
         method = np.array(self.method, dtype=np.uint8)
         if not np.all(np.isin(method, [int(m) for m in WireFitMethod])):
             raise CalibrationError('wire.method holds an unknown code')
@@ -229,7 +239,14 @@ class WireCalibration:
     @classmethod
     def from_fit(cls, fit: WireFit) -> WireCalibration:
         """Keep what a :func:`~ted_array_driver.core.identification.wire_fit.fit_wire` found."""
-        return cls(fit.params.contact_time_s, fit.method, fit.rms_c, fit.prior_rms_c)
+        return cls(fit.params.contact_time_s, fit.heating_shift_c, fit.cooling_shift_c,
+                   fit.method, fit.rms_c, fit.prior_rms_c)
+
+    def apply(self, alloy: WireParams) -> WireParams:
+        """Return ``alloy`` (the driver's prior) with these contact times and shifts."""
+        heat, cool = self.heating_shift_c, self.cooling_shift_c
+        return WireParams(self.contact_time_s, alloy.latent_temp_k, alloy.mf_c + cool,
+                          alloy.ms_c + cool, alloy.as_c + heat, alloy.af_c + heat)
 
 
 @dataclass(frozen=True, eq=False)
@@ -256,11 +273,6 @@ class Calibration:
         if self.wire is not None and self.wire.contact_time_s.shape != self.params.shape:
             raise CalibrationError(f'wire shape {self.wire.contact_time_s.shape} does not '
                                    f'match the parameters {self.params.shape}')
-
-    @property
-    def contact_time_s(self) -> FloatArray | None:
-        """The wire's fitted contact times, s, or None (no wire section: the prior)."""
-        return None if self.wire is None else self.wire.contact_time_s
 
     def with_wire(self, wire: WireCalibration | None) -> Calibration:
         """Return this calibration with the wire section replaced."""

@@ -20,6 +20,7 @@ import numpy.typing as npt
 from can import Message
 
 from ted_array_driver.core.arrays import FloatArray
+from ted_array_driver.core.calibration_file import WireCalibration
 from ted_array_driver.core.config import DriverConfig
 from ted_array_driver.core.control import TemperatureController
 from ted_array_driver.core.cycle_state import (
@@ -38,6 +39,7 @@ from ted_array_driver.core.estimation import (
     static_estimate,
 )
 from ted_array_driver.core.estimation.thermal import make_estimator
+from ted_array_driver.core.estimation.wire import wire_prior
 from ted_array_driver.core.excitation import ExcitationProgram
 from ted_array_driver.core.geometry import SAMPLE_RATE_HZ, SEGMENTS_PER_AXIS, ArrayShape
 from ted_array_driver.core.protocol import (
@@ -127,7 +129,7 @@ class ArrayDriver:
     """
 
     def __init__(self, config: DriverConfig, params: EstimatorParams, now_s: float,
-                 contact_time_s: FloatArray | None = None) -> None:
+                 wire: WireCalibration | None = None) -> None:
         self.config = config
         self.shape = ArrayShape(config.axes, SEGMENTS_PER_AXIS)
         shape = self.shape.shape
@@ -160,9 +162,9 @@ class ArrayDriver:
         self.codec = Codec(config.axes, self.profile)
         self.assembler = ReportAssembler(config.axes, self.report_period_s)
         self.decimator = Decimator(self.host_factor, self.shape) if self.host_factor > 1 else None
-        seg = config.segments       # the wire's transformation temperatures: the alloy's
-        self.estimator = make_estimator(config.estimator, params, config.max_hold_s, (
-            seg.mf_c, seg.ms_c, seg.as_c, seg.af_c), contact_time_s)
+        alloy = wire_prior(self.shape, config.segments.transformation_c)
+        self.estimator = make_estimator(config.estimator, params, config.max_hold_s,
+                                        alloy if wire is None else wire.apply(alloy))
         self.params = params
         self.planner = SegmentPlanner(shape, config.segments)
         self.controller = TemperatureController(shape, config.control)
@@ -544,10 +546,9 @@ class ArrayDriver:
             if self._excitation_step >= program.steps:
                 self._excitation = None
         # The temperatures that decide about heating (the hottest wins) and cooling: the
-        # dynamic estimate, eq. 23's face (under the wire: hotter while heating, colder while
-        # cooling), and the feedback in use if it is another. Not the static estimate in
-        # dynamic mode: in a heating transient it reads 20-50 degC above the wire (the seed's
-        # reason for eq. 23) and would stop heating far below the limit.
+        # estimate, eq. 23's face (under the wire: hotter while heating) and the feedback if
+        # another. Not the static estimate in dynamic mode: in a heating transient it reads
+        # 20-50 degC above the wire (the seed's reason for eq. 23), stopping heating early.
         face_c = self.estimator.face_c
         if cfg.feedback == 'static':
             # The static estimate needs this cycle's reading; a bridged gap has only the
@@ -580,7 +581,8 @@ class ArrayDriver:
             static_temperature_c=static_c, setpoint_c=setpoint, seebeck_v=seebeck,
             current_a=readings.current_a, duty=duty, applied_duty=readings.duty,
             joule_a2=joule, peltier_w=readings.peltier_w, valid=valid,
-            phase=phase, segment_fault=fault, goal=self.planner.goal.copy(),
+            phase=phase, segment_fault=fault, austenite_fraction=self.estimator.fraction.copy(),
+            goal=self.planner.goal.copy(),
             hot_segments=plan.hot_segments, board_status=board.astype(np.uint8),
             reached=plan.reached, reachable=plan.reachable,
             excitation_step=self._excitation_step if program is not None else -1)

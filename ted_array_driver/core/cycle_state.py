@@ -62,7 +62,7 @@ class CycleState:
     time_s: receive time of the cycle's readings. Per segment: temperature_c (dynamic
     estimate), static_temperature_c, setpoint_c, seebeck_v, current_a, duty (sent), applied
     duty (as the boards report it), joule_a2 (P), peltier_w (Q), valid (reading usable),
-    phase, segment_fault.
+    phase, segment_fault, austenite_fraction (the thermal estimator's; NaN with arx).
     Per axis: goal, hot_segments, board_status, reached, reachable. excitation_step: cycles
     of the calibration program played so far, -1 when none runs.
     """
@@ -85,6 +85,7 @@ class CycleState:
     valid: BoolArray
     phase: CodeArray
     segment_fault: CodeArray
+    austenite_fraction: FloatArray
     goal: CountArray
     hot_segments: CountArray
     board_status: CodeArray

@@ -102,6 +102,11 @@ class SegmentParams:
                               'below the cold standby (As - margin)')
 
     @property
+    def transformation_c(self) -> tuple[float, float, float, float]:
+        """(Mf, Ms, As, Af), degC: the alloy's transformation temperatures."""
+        return (self.mf_c, self.ms_c, self.as_c, self.af_c)
+
+    @property
     def hot_threshold_c(self) -> float:
         """Above this estimate a segment is hot (austenite)."""
         return self.af_c + self.margin_c

@@ -212,8 +212,7 @@ class DriverNode(LifecycleNode):
         """Build everything from the parameters; raise one of CONFIGURE_ERRORS on failure."""
         config = DriverConfig.from_parameters(self._owned_values())
         calibration = self._load_calibration(config)
-        core = ArrayDriver(config, calibration.params, time.monotonic(),
-                           calibration.contact_time_s)
+        core = ArrayDriver(config, calibration.params, time.monotonic(), calibration.wire)
         frames = core.set_enabled(False)         # inactive: every board disabled
         logger = self.get_logger()
         link = CanLink(config.can, self._bus_factory, warn=logger.warn, error=logger.error)

@@ -41,7 +41,7 @@ def duration_of(seconds: float) -> Duration:
 #: ArrayState's arrays that carry the CycleState array of the same name, as float32 and as
 #: uint8 (goal_hot_segments, from CycleState.goal, is set by name).
 _STATE_FLOAT32 = ('temperature_c', 'static_temperature_c', 'setpoint_c', 'seebeck_v',
-                  'current_a', 'duty')
+                  'current_a', 'duty', 'austenite_fraction')
 _STATE_UINT8 = ('phase', 'segment_fault', 'hot_segments', 'board_status')
 
 
@@ -70,6 +70,7 @@ def cycle_messages(s: CycleState, shape: ArrayShape, stamp: Time,
     for name in _STATE_UINT8:
         setattr(msg, name, u8(getattr(s, name)))
     msg.goal_hot_segments = u8(s.goal)
+    msg.contraction = f32(s.austenite_fraction.mean(axis=1))
 
     temperature = SegmentTemperatures()
     temperature.header = msg.header

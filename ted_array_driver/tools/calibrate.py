@@ -297,7 +297,10 @@ def _fit_lines(calibration: Calibration, fallback: Sequence[str]) -> list[str]:
         tau_ms = 1e3 * wire.contact_time_s
         lines.append(f'wire contact time (estimator thermal): {tau_ms.min():.1f}..'
                      f'{tau_ms.max():.1f} ms, ' + ', '.join(
-                         f'{m.name.lower()} {c}' for m, c in counts.items() if c))
+                         f'{m.name.lower()} {c}' for m, c in counts.items() if c)
+                     + f'; As, Af shifted {wire.heating_shift_c.min():+.1f}..'
+                     f'{wire.heating_shift_c.max():+.1f}, Mf, Ms '
+                     f'{wire.cooling_shift_c.min():+.1f}..{wire.cooling_shift_c.max():+.1f} degC')
         simplified = [f'axis {a} segment {s}: {WireFitMethod(int(wire.method[a, s])).description}'
                       for a, s in np.argwhere(wire.method != WireFitMethod.FITTED)]
         if simplified:

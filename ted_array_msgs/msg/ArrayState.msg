@@ -44,7 +44,7 @@ string feedback
 float32 heat_exchanger_c
 
 # Per segment:
-float32[] temperature_c          # dynamic estimate (seed eq. 23), degC
+float32[] temperature_c          # the estimate, degC: the wire (estimator thermal) or eq. 23 (arx)
 float32[] static_temperature_c   # steady-state estimate (seed eq. 5), degC
 float32[] setpoint_c             # temperature setpoint the controller tracks, degC
 float32[] seebeck_v              # undriven (Seebeck) voltage, V
@@ -52,8 +52,11 @@ float32[] current_a              # drive current during pulses (RMS over the dri
 float32[] duty                   # commanded duty, signed -1..1, positive heats the SMA
 uint8[] phase                    # PHASE_* constants
 uint8[] segment_fault            # SEGMENT_FAULT_* bits, 0 = healthy
+float32[] austenite_fraction     # estimated austenite fraction 0..1 (estimator thermal; NaN: arx)
 
 # Per axis:
 uint8[] goal_hot_segments        # requested number of hot segments
 uint8[] hot_segments             # segments currently in PHASE_HOT
 uint8[] board_status             # BOARD_* constants
+float32[] contraction            # estimated contraction: mean austenite fraction of the axis's
+                                 # segments, the share of its full stroke (NaN: arx)

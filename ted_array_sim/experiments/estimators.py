@@ -72,7 +72,7 @@ def goal_run(name: str, calibration: Calibration, **changes: Any) -> Trace:
     reversals at full duty in both.
     """
     loop = Loopback(default_driver_config(**changes), calibration.params,
-                    contact_time_s=calibration.contact_time_s, **PLANTS[name])
+                    wire=calibration.wire, **PLANTS[name])
     loop.keep_states = False
     first = cycle_goals(loop, PART_S, period_s=8.0, seed=1)
     loop.reconfigure(strategy='naive', hot_setpoint_c=105.0)
@@ -96,8 +96,8 @@ def replay(trace: Trace, calibration: Calibration, max_hold_s: float = 0.1) -> R
                     trace.seebeck_v, trace.valid, max_hold_s,
                     peltier_w=trace.peltier_w).temp_c
     wire = wire_prior(ArrayShape(*calibration.shape))
-    if calibration.contact_time_s is not None:
-        wire = wire.with_contact_time(calibration.contact_time_s)
+    if calibration.wire is not None:
+        wire = calibration.wire.apply(wire)
     temp, fraction = simulate_wire(wire, face, calibration.rate_hz)
     return Replay(face, temp, fraction)
 

@@ -28,6 +28,12 @@ def test_the_driver_publishes_every_cycle_with_every_board_ok(hand) -> None:
     assert list(state.board_status) == [ArrayState.BOARD_OK] * 12
     assert len(state.temperature_c) == 96 and all(math.isfinite(t) for t in state.temperature_c)
     assert state.enabled and state.feedback == 'dynamic'
+    # The thermal estimator (the default) publishes each segment's austenite fraction and
+    # each tendon's contraction, their mean; the idle hand is martensite.
+    fraction = np.asarray(state.austenite_fraction)
+    assert fraction.shape == (96,) and np.all((fraction >= 0.0) & (fraction <= 1.0))
+    np.testing.assert_allclose(state.contraction, fraction.reshape(12, 8).mean(axis=1),
+                               atol=1e-6)
 
 
 def test_a_tendon_goal_on_the_topic_is_taken_up(hand) -> None:

@@ -338,7 +338,8 @@ def with_wire(calibration: Calibration) -> Calibration:
     rms = rng.uniform(0.2, 0.4, SHAPE)
     rms[1, 1] = math.nan
     return calibration.with_wire(WireCalibration(
-        rng.uniform(0.02, 0.03, SHAPE), method, rms, rms + 0.01))
+        rng.uniform(0.02, 0.03, SHAPE), rng.uniform(-2, 2, SHAPE), rng.uniform(-2, 2, SHAPE),
+        method, rms, rms + 0.01))
 
 
 def test_a_wire_section_round_trips_as_format_2_and_format_1_stays_without(tmp_path) -> None:
@@ -347,18 +348,21 @@ def test_a_wire_section_round_trips_as_format_2_and_format_1_stays_without(tmp_p
     calibration.save(path)
     document = yaml.safe_load(path.read_text())
     assert document['format'] == FORMAT_WIRE and list(document['wire']) == [
-        'contact_time_s', 'method', 'rms_c', 'prior_rms_c']
+        'contact_time_s', 'heating_shift_c', 'cooling_shift_c', 'method', 'rms_c',
+        'prior_rms_c']
     loaded = Calibration.load(path)
     assert_same(loaded, calibration)
     assert loaded.wire is not None and calibration.wire is not None
-    assert_array_equal(loaded.contact_time_s, calibration.wire.contact_time_s)
+    assert_array_equal(loaded.wire.contact_time_s, calibration.wire.contact_time_s)
+    assert_array_equal(loaded.wire.heating_shift_c, calibration.wire.heating_shift_c)
+    assert_array_equal(loaded.wire.cooling_shift_c, calibration.wire.cooling_shift_c)
     assert_array_equal(loaded.wire.method, calibration.wire.method)
     assert_allclose(loaded.wire.rms_c, calibration.wire.rms_c, equal_nan=True)
     # at_rate keeps the wire (continuous time constants); without it, format 1.
-    assert loaded.at_rate(100.0).contact_time_s is loaded.contact_time_s
+    assert loaded.at_rate(100.0).wire is loaded.wire
     fitted_calibration().save(path)
     assert yaml.safe_load(path.read_text())['format'] == FORMAT
-    assert Calibration.load(path).contact_time_s is None
+    assert Calibration.load(path).wire is None
 
 
 @pytest.mark.parametrize(('edit', 'message'), [
@@ -368,6 +372,7 @@ def test_a_wire_section_round_trips_as_format_2_and_format_1_stays_without(tmp_p
     (lambda d: d['wire']['contact_time_s'][0].__setitem__(0, '.nan'), 'not a number'),
     (lambda d: d['wire']['method'][0].__setitem__(0, 'guessed'), 'wire.method'),
     (lambda d: d['wire'].pop('rms_c'), 'missing: rms_c'),
+    (lambda d: d['wire']['cooling_shift_c'][1].__setitem__(2, float('inf')), 'finite'),
 ])
 def test_a_corrupt_wire_section_is_refused(tmp_path, edit, message) -> None:
     path = tmp_path / 'wire.yaml'

@@ -7,6 +7,8 @@ import math
 import numpy as np
 import pytest
 
+from ted_array_driver.core.calibration_file import WireCalibration
+from ted_array_driver.core.cycle import ArrayDriver
 from ted_array_driver.core.cycle_state import CycleState
 from ted_array_driver.core.estimation import DynamicEstimator, seed_params
 from ted_array_driver.core.estimation.thermal import ThermalEstimator, make_estimator
@@ -43,17 +45,24 @@ def test_the_wire_follows_the_face_and_shares_its_status() -> None:
 def test_shapes_and_names_are_checked() -> None:
     with pytest.raises(ValueError, match='shape'):
         ThermalEstimator(seed_params(SHAPE, 50.0), wire_prior(ArrayShape(3, 3)))
-    alloy = (42.0, 52.0, 68.0, 78.0)
     with pytest.raises(ValueError, match='estimator'):
-        make_estimator('kalman', seed_params(SHAPE, 50.0), 0.1, alloy)
-    assert isinstance(make_estimator('arx', seed_params(SHAPE, 50.0), 0.1, alloy),
+        make_estimator('kalman', seed_params(SHAPE, 50.0), 0.1, wire_prior(SHAPE))
+    assert isinstance(make_estimator('arx', seed_params(SHAPE, 50.0), 0.1, wire_prior(SHAPE)),
                       DynamicEstimator)
-    # The calibration's contact times reach the wire stage; the alloy's temperatures too.
-    thermal = make_estimator('thermal', seed_params(SHAPE, 50.0), 0.1, (40.0, 50.0, 66.0, 76.0),
-                             SHAPE.full(0.05))
-    assert isinstance(thermal, ThermalEstimator)
-    np.testing.assert_array_equal(thermal.wire.params.contact_time_s, SHAPE.full(0.05))
-    assert np.all(thermal.wire.params.as_c == 66.0)
+
+
+def test_the_driver_gives_the_wire_the_alloy_and_the_calibration() -> None:
+    # The driver's alloy (mf_c .. af_c) with the calibration's contact times and shifts.
+    shape = ArrayShape(12, 8)
+    wire = WireCalibration(shape.full(0.05), shape.full(1.5), shape.full(-1.0),
+                           np.zeros(shape.shape, np.uint8), shape.full(0.3), shape.full(0.4))
+    config = default_driver_config(mf_c=40.0, ms_c=50.0, as_c=66.0, af_c=76.0)
+    driver = ArrayDriver(config, shipped_params(), 0.0, wire)
+    assert isinstance(driver.estimator, ThermalEstimator)
+    p = driver.estimator.wire.params
+    np.testing.assert_array_equal(p.contact_time_s, shape.full(0.05))
+    assert np.all(p.as_c == 67.5) and np.all(p.af_c == 77.5)
+    assert np.all(p.mf_c == 39.0) and np.all(p.ms_c == 49.0)
 
 
 def _worst_error(estimator: str) -> tuple[float, float]:
@@ -81,3 +90,26 @@ def test_in_the_loop_the_thermal_estimate_follows_the_wire_through_reversals() -
     # stage must take a clear part of that error away, in the loop it also controls.
     assert thermal_max < 0.6 * arx_max
     assert thermal_rms < 0.8 * arx_rms
+
+
+@pytest.mark.parametrize('estimator', ['thermal', 'arx'])
+def test_the_cycle_reports_the_austenite_fraction_against_the_truth(estimator: str) -> None:
+    loop = Loopback(default_driver_config(estimator=estimator), shipped_params(), seed=SIM_SEED)
+    loop.keep_states = False
+    rows: list[tuple[np.ndarray, np.ndarray]] = []
+
+    def record(lp: Loopback, state: CycleState) -> None:
+        rows.append((state.austenite_fraction, lp.sim.plant.austenite_fraction))
+
+    for goal in (8, 0, 4):
+        loop.driver.set_goals([0, 5], [goal, 8 - goal])
+        loop.run(3.0, record)
+    estimated = np.stack([r[0] for r in rows[50:]])
+    truth = np.stack([r[1] for r in rows[50:]])
+    if estimator == 'arx':
+        assert np.all(np.isnan(estimated))      # eq. 23 has no wire state
+        return
+    assert truth[:, 0].max() == 1.0 and truth[:, 0].min() == 0.0   # both ways through it
+    assert np.sqrt(np.mean((estimated - truth) ** 2)) < 0.05
+    contraction = estimated.mean(axis=2)[:, [0, 5]]
+    assert np.abs(contraction - truth.mean(axis=2)[:, [0, 5]]).max() < 0.15

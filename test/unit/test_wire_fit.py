@@ -48,6 +48,24 @@ def test_recovers_the_contact_times_within_two_percent() -> None:
     assert _rms(off, face, reference) > 5.0 * max(_rms(fit.params, face, reference), 1e-3)
 
 
+def test_recovers_the_transformation_temperatures_of_each_branch() -> None:
+    face = _face(6, seconds=240.0)
+    prior = wire_prior(SHAPE)
+    rng = np.random.default_rng(8)
+    heat_c, cool_c = rng.uniform(-2.0, 2.0, SHAPE.shape), rng.uniform(-2.0, 2.0, SHAPE.shape)
+    tau = prior.contact_time_s * rng.uniform(0.8, 1.25, SHAPE.shape)
+    truth = WireParams(tau, prior.latent_temp_k, prior.mf_c + cool_c, prior.ms_c + cool_c,
+                       prior.as_c + heat_c, prior.af_c + heat_c)
+    reference, _ = simulate_wire(truth, face, RATE_HZ)
+    fit = fit_wire(face, reference, np.ones(face.shape, bool), prior, RATE_HZ)
+    np.testing.assert_allclose(fit.heating_shift_c, heat_c, atol=0.25)
+    np.testing.assert_allclose(fit.cooling_shift_c, cool_c, atol=0.25)
+    np.testing.assert_allclose(fit.params.as_c, prior.as_c + fit.heating_shift_c)
+    np.testing.assert_allclose(fit.params.mf_c, prior.mf_c + fit.cooling_shift_c)
+    np.testing.assert_allclose(fit.params.contact_time_s, tau, rtol=0.05)
+    assert np.all(fit.rms_c < 0.2 * fit.prior_rms_c)
+
+
 def test_a_contact_far_outside_the_range_is_held_at_the_bound() -> None:
     face = _face(3)
     prior = wire_prior(SHAPE)
@@ -70,6 +88,7 @@ def test_without_fast_transients_the_prior_is_kept_with_its_reason() -> None:
     fit = fit_wire(face, reference, usable, prior, RATE_HZ)
     assert np.all(fit.method == WireFitMethod.PRIOR)
     np.testing.assert_array_equal(fit.params.contact_time_s, prior.contact_time_s)
+    assert not fit.heating_shift_c.any() and not fit.cooling_shift_c.any()
     assert np.isnan(fit.rms_c[0, 0]) and np.all(np.isfinite(fit.rms_c.ravel()[1:]))
     assert 'prior' in WireFitMethod.PRIOR.description
 

@@ -161,6 +161,8 @@ class DynamicEstimator:
             view = buffer.view()
             view.flags.writeable = False
             views.append(view)
+        self._no_fraction = np.full(self._shape, math.nan)
+        self._no_fraction.setflags(write=False)
         self._output = EstimatorOutput(*views)
 
     params = ReadOnly[EstimatorParams]('_params', 'The model in use.')
@@ -171,6 +173,11 @@ class DynamicEstimator:
     def face_c(self) -> FloatArray:
         """The estimate read as the TED's top face (the thermal estimator's first stage)."""
         return self._output.temp_c
+
+    @property
+    def fraction(self) -> FloatArray:
+        """NaN everywhere: eq. 23 has no wire state (the thermal estimator has a fraction)."""
+        return self._no_fraction
 
     def state(self) -> EstimatorState:
         """Return a copy of the state, for inspection or :meth:`set_state`."""

@@ -17,8 +17,7 @@ from ted_array_driver.core.arrays import BoolArray, FloatArray
 from ted_array_driver.core.estimation.arx import DynamicEstimator, EstimatorOutput
 from ted_array_driver.core.estimation.params import EstimatorParams
 from ted_array_driver.core.estimation.status import DEFAULT_MAX_BRIDGE_S, DEFAULT_MAX_HOLD_S
-from ted_array_driver.core.estimation.wire import WireParams, WireStage, wire_prior
-from ted_array_driver.core.geometry import ArrayShape
+from ted_array_driver.core.estimation.wire import WireParams, WireStage
 
 
 class ThermalEstimator:
@@ -58,19 +57,10 @@ class ThermalEstimator:
 
 
 def make_estimator(name: str, params: EstimatorParams, max_hold_s: float,
-                   transformation_c: tuple[float, float, float, float],
-                   contact_time_s: FloatArray | None = None,
-                   ) -> DynamicEstimator | ThermalEstimator:
-    """Return the estimator the ``estimator`` parameter names: ``arx`` or ``thermal``.
-
-    The thermal one's wire has the alloy's ``transformation_c`` (Mf, Ms, As, Af, degC),
-    the calibration's ``contact_time_s`` (None: the prior) and the data sheet's latent heat.
-    """
+                   wire: WireParams) -> DynamicEstimator | ThermalEstimator:
+    """Return the estimator the ``estimator`` parameter names: ``arx`` or ``thermal``."""
     if name == 'arx':
         return DynamicEstimator(params, max_hold_s)
     if name == 'thermal':
-        wire = wire_prior(ArrayShape(*params.shape), transformation_c)
-        if contact_time_s is not None:
-            wire = wire.with_contact_time(contact_time_s)
         return ThermalEstimator(params, wire, max_hold_s)
     raise ValueError(f"estimator must be 'arx' or 'thermal', got {name!r}")

@@ -1,20 +1,31 @@
-"""The wire stage's fit: each segment's contact time constant from an excitation recording.
+"""The wire stage's fit: each segment's contact time and transformation temperatures.
 
 The face estimate (eq. 23 run open-loop over the recording, with the segment's fitted
-parameters) drives :class:`~ted_array_driver.core.estimation.wire.WireStage` at a grid of
-contact times around the prior, and the grid point with the lowest mean fourth power of
-the error against the reference thermocouple wins, refined by a parabola through it and its
-neighbours (in log tau). The error counts only in the transients, where the lag shows and
-the maximum error is made: from a sample where the reference moves faster than 20 K/s to
-0.2 s after. Over the whole recording the long plateaus, which eq. 23 (fitted to the wire
-already) follows without any wire stage, would pull the fit toward too short a lag: on the
-simulated hand that fit took the goal run's maximum error from 2.9 to 3.4-3.7 degC.
+parameters) drives :class:`~ted_array_driver.core.estimation.wire.WireStage`, and three
+parameters per segment are fitted against the reference thermocouple, each by a grid and
+a parabola through its best point and the neighbours, minimising the sum of e^4 (which
+weights the largest errors):
+
+- the contact time (log tau / tau_prior, within 0.4..2.5 of the paste's), on the
+  transients only: from a sample where the reference moves faster than 20 K/s to 0.2 s
+  after. On the whole recording the long plateaus, which eq. 23 (fitted to the wire
+  already) follows without a wire stage, pull it toward too short a lag: on the simulated
+  hand that took the goal run's maximum error from 2.9 to 3.4-3.7 degC;
+- the shift of the heating branch (As, Af) on the rising samples and of the cooling
+  branch (Mf, Ms) on the falling ones, within +-3 degC of the prior's, on every sample:
+  a branch shows in its latent plateau.
+
+The contact time first, then the shifts, then ROUNDS more of both, each with the others
+where they are: they trade off (a wire that transforms later looks like one that lags
+more). On data from the model itself this recovers the contact times within 0.3% and the
+shifts within 0.1 degC (test/unit/test_wire_fit.py); on the simulated hand, whose wires
+are not this model, the goal run's maximum error went from 4.4 (contact times only) to
+2.8 degC.
 
 Identification degrades gracefully, never refuses: a segment whose recording has too few
 fast transients to show the lag keeps the prior (:attr:`WireFitMethod.PRIOR`), one whose
-best grid point lies on the grid's edge keeps that edge (:attr:`WireFitMethod.BOUNDED`, a
-physical bound: a contact 2.5 times better or worse than the paste's), and the quality
-record says which segment got what and why.
+contact time ends on a bound keeps that bound (:attr:`WireFitMethod.BOUNDED`), and the
+quality record says which segment got what and why.
 """
 
 from __future__ import annotations
@@ -30,10 +41,14 @@ from ted_array_driver.core.estimation.wire import WireParams, WireStage
 
 #: Contact times tried, as factors of the prior (log-spaced; the outer ones are the bounds).
 GRID_FACTORS = np.geomspace(0.4, 2.5, 15)
-#: Points of the fine pass, over one coarse step either side of the coarse best.
+#: Points of the fine passes, over one coarse step either side of the best so far.
 FINE_POINTS = 9
+#: Rounds of (contact time, shifts) after the first.
+ROUNDS = 2
 #: A reference moving faster than this is a transient that shows the lag, K/s.
 FAST_RATE_K_PER_S = 20.0
+#: Shifts of a branch's temperatures tried, degC (a wire within +-3 degC of its data sheet).
+SHIFT_GRID_C = np.linspace(-3.0, 3.0, 13)
 #: How long after a fast sample the error still counts, s.
 TRANSIENT_WINDOW_S = 0.2
 #: Fast samples a segment needs for its contact time to be fitted.
@@ -71,7 +86,9 @@ class WireFit:
 
     Attributes:
         params: the wire parameters with the fitted contact times.
-        method: :class:`WireFitMethod` codes, uint8.
+        method: :class:`WireFitMethod` codes, uint8 (of the contact time).
+        heating_shift_c, cooling_shift_c: the fitted shifts of the heating branch (As, Af)
+            and of the cooling branch (Mf, Ms) from the prior's, degC (0 with the prior).
         rms_c: RMS error of the wire stage with the result, degC (NaN: nothing compared).
         prior_rms_c: the same with the prior, degC.
         max_c, prior_max_c: the maximum errors, degC.
@@ -80,6 +97,8 @@ class WireFit:
 
     params: WireParams
     method: CodeArray
+    heating_shift_c: FloatArray
+    cooling_shift_c: FloatArray
     rms_c: FloatArray
     prior_rms_c: FloatArray
     max_c: FloatArray
@@ -88,33 +107,60 @@ class WireFit:
 
 
 def _errors(params: WireParams, face_c: FloatArray, reference_c: FloatArray,
-            use: BoolArray, rate_hz: float) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Run the stage; return the per-segment sums of e^2 and e^4 and the max |e|."""
+            masks: tuple[BoolArray, ...], rate_hz: float,
+            ) -> tuple[FloatArray, list[FloatArray], FloatArray]:
+    """Run the stage; return per segment three sums of the error against the reference.
+
+    The sum of e^2 over ``masks[0]``, the sum of e^4 over each mask, the max |e| over
+    ``masks[0]``.
+    """
     stage = WireStage(params, rate_hz)
     shape = params.shape
-    sum2, sum4, worst = np.zeros(shape), np.zeros(shape), np.zeros(shape)
+    sum2, worst = np.zeros(shape), np.zeros(shape)
+    sum4 = [np.zeros(shape) for _ in masks]
     for k in range(face_c.shape[0]):
         temp = stage.step(face_c[k]).temp_c
-        err = np.where(use[k], temp - reference_c[k], 0.0)
+        err = np.where(np.isfinite(temp), temp - reference_c[k], 0.0)
         err2 = err * err
-        sum2 += err2
-        sum4 += err2 * err2
-        np.maximum(worst, np.abs(err), out=worst)
+        err4 = err2 * err2
+        sum2 += np.where(masks[0][k], err2, 0.0)
+        np.maximum(worst, np.where(masks[0][k], np.abs(err), 0.0), out=worst)
+        for total, mask in zip(sum4, masks, strict=True):
+            total += np.where(mask[k], err4, 0.0)
     return sum2, sum4, worst
 
 
-def _cost(prior: WireParams, log_factors: FloatArray, face: FloatArray, ref: FloatArray,
-          use: BoolArray, rate_hz: float) -> FloatArray:
-    """Return the sum of e^4 per segment at each of ``log_factors`` (g, axes, segs)."""
-    grid = log_factors.shape[0]
-    # Every grid point is one more block of axes: one pass simulates them all.
-    tiled = WireParams(
-        (prior.contact_time_s[None] * np.exp(log_factors)).reshape(-1, prior.shape[1]),
-        *(np.tile(getattr(prior, n), (grid, 1))
-          for n in ('latent_temp_k', 'mf_c', 'ms_c', 'as_c', 'af_c')))
-    _, sum4, _ = _errors(tiled, np.tile(face, (1, grid, 1)), np.tile(ref, (1, grid, 1)),
-                         np.tile(use, (1, grid, 1)), rate_hz)
-    return sum4.reshape(log_factors.shape)
+def _tiled(prior: WireParams, log_factors: FloatArray | None = None,
+           heat_c: FloatArray | None = None, cool_c: FloatArray | None = None) -> WireParams:
+    """Stack one copy of the parameters per grid point along the axes, (g * axes, segs).
+
+    Each change is (g, axes, segs): the contact times times exp(log_factors), the heating
+    branch (As, Af) shifted by heat_c, the cooling branch (Mf, Ms) by cool_c; None: as the
+    prior's.
+    """
+    change = next(c for c in (log_factors, heat_c, cool_c) if c is not None)
+    grid = change.shape[0]
+
+    def stack(values: FloatArray, by: FloatArray | None, scale: bool = False) -> FloatArray:
+        if by is None:
+            return np.tile(values, (grid, 1))
+        out = values[None] * np.exp(by) if scale else values[None] + by
+        return out.reshape(-1, prior.shape[1])
+
+    return WireParams(stack(prior.contact_time_s, log_factors, True),
+                      stack(prior.latent_temp_k, None), stack(prior.mf_c, cool_c),
+                      stack(prior.ms_c, cool_c), stack(prior.as_c, heat_c),
+                      stack(prior.af_c, heat_c))
+
+
+def _cost(tiled: WireParams, grid: int, face: FloatArray, ref: FloatArray,
+          masks: tuple[BoolArray, ...], rate_hz: float) -> list[FloatArray]:
+    """Return the sum of e^4 per mask and segment at each grid point, (g, axes, segs)."""
+    tile = (1, grid, 1)
+    _, sums, _ = _errors(tiled, np.tile(face, tile), np.tile(ref, tile),
+                         tuple(np.tile(m, tile) for m in masks), rate_hz)
+    axes = tiled.shape[0] // grid
+    return [total.reshape(grid, axes, tiled.shape[1]) for total in sums]
 
 
 def _best(log_factors: FloatArray, cost: FloatArray) -> tuple[FloatArray, BoolArray]:
@@ -138,6 +184,35 @@ def _best(log_factors: FloatArray, cost: FloatArray) -> tuple[FloatArray, BoolAr
     edge = (best == 0) | (best == grid - 1)
     refined = at(inner, log_factors) + np.clip(shift, -step, step)
     return np.where(edge, at(best, log_factors), refined), edge
+
+
+def _shifted(prior: WireParams, log_tau: FloatArray, heat_c: FloatArray,
+             cool_c: FloatArray) -> WireParams:
+    """Return the prior with its contact times times exp(log_tau), its branches shifted."""
+    return WireParams(prior.contact_time_s * np.exp(log_tau), prior.latent_temp_k,
+                      prior.mf_c + cool_c, prior.ms_c + cool_c, prior.as_c + heat_c,
+                      prior.af_c + heat_c)
+
+
+def _fit_shifts(params: WireParams, heat_c: FloatArray, cool_c: FloatArray,
+                face: FloatArray, ref: FloatArray, use: BoolArray,
+                rate_hz: float) -> tuple[FloatArray, FloatArray]:
+    """Return each segment's best (heating, cooling) shift over SHIFT_GRID_C, degC.
+
+    The heating branch judged on the rising samples with the cooling branch where it is
+    (``cool_c``), and the other way round; one pass tries both grids.
+    """
+    grid = SHIFT_GRID_C.size
+    offsets = np.broadcast_to(SHIFT_GRID_C[:, None, None], (grid, *params.shape))
+    heat_grid = np.concatenate([offsets, np.broadcast_to(heat_c, offsets.shape)])
+    cool_grid = np.concatenate([np.broadcast_to(cool_c, offsets.shape), offsets])
+    rising = np.zeros_like(use)
+    rising[1:] = ref[1:] > ref[:-1]
+    heat_cost, cool_cost = _cost(_tiled(params, heat_c=heat_grid, cool_c=cool_grid),
+                                 2 * grid, face, ref, (use & rising, use & ~rising), rate_hz)
+    heat, _ = _best(offsets, heat_cost[:grid])
+    cool, _ = _best(offsets, cool_cost[grid:])
+    return heat, cool
 
 
 def fit_wire(face_c: npt.ArrayLike, reference_c: npt.ArrayLike, usable: npt.ArrayLike,
@@ -170,30 +245,46 @@ def fit_wire(face_c: npt.ArrayLike, reference_c: npt.ArrayLike, usable: npt.Arra
     for lag in range(1, max(1, round(TRANSIENT_WINDOW_S * rate_hz)) + 1):
         transient[lag:] |= fast[:fast.shape[0] - lag + 1]
     weighted = use & transient
-    # A coarse pass over the whole range, then a fine one around each segment's best.
+    # The contact time over its range (on the transients), then the branches' shifts over
+    # theirs (on every sample: a branch shows in the latent plateaus), then both refined in
+    # turn on finer grids around the best so far (they trade off: a wire that transforms
+    # later looks like one that lags more).
+    zero = np.zeros((axes, segs))
     coarse = np.broadcast_to(np.log(GRID_FACTORS)[:, None, None],
                              (GRID_FACTORS.size, axes, segs))
-    log_best, edge = _best(coarse, _cost(prior, coarse, face, ref, weighted, rate_hz))
+    (cost,) = _cost(_tiled(prior, coarse), coarse.shape[0], face, ref, (weighted,), rate_hz)
+    log_tau, edge = _best(coarse, cost)
+    heat_c, cool_c = _fit_shifts(_shifted(prior, log_tau, zero, zero), zero, zero, face, ref,
+                                 use, rate_hz)
     step = float(np.log(GRID_FACTORS[1] / GRID_FACTORS[0]))
-    fine = log_best[None] + np.linspace(-step, step, FINE_POINTS)[:, None, None]
-    refined, _ = _best(fine, _cost(prior, fine, face, ref, weighted, rate_hz))
-    log_best = np.where(edge, log_best, refined)
+    for _ in range(ROUNDS):
+        fine = log_tau[None] + np.linspace(-step, step, FINE_POINTS)[:, None, None]
+        (cost,) = _cost(_tiled(_shifted(prior, zero, heat_c, cool_c), fine), FINE_POINTS, face,
+                        ref, (weighted,), rate_hz)
+        refined, _ = _best(fine, cost)
+        log_tau = np.where(edge, log_tau, np.clip(refined, coarse[0], coarse[-1]))
+        heat_c, cool_c = _fit_shifts(_shifted(prior, log_tau, zero, zero), heat_c, cool_c,
+                                     face, ref, use, rate_hz)
     method = np.full((axes, segs), WireFitMethod.FITTED, dtype=np.uint8)
     method[edge] = WireFitMethod.BOUNDED
     fast_samples = fast.sum(axis=0)
     weak = fast_samples < MIN_FAST_SAMPLES
-    log_best = np.where(weak, 0.0, log_best)
     method[weak] = WireFitMethod.PRIOR
-    params = prior.with_contact_time(prior.contact_time_s * np.exp(log_best))
+    # Keep the loop's order (mf <= as, ms <= af): a pair that would break it is not shifted.
+    bad = weak | (prior.mf_c + cool_c > prior.as_c + heat_c) | (
+        prior.ms_c + cool_c > prior.af_c + heat_c)
+    heat_c, cool_c = np.where(bad, 0.0, heat_c), np.where(bad, 0.0, cool_c)
+    params = _shifted(prior, np.where(weak, 0.0, log_tau), heat_c, cool_c)
     count = np.maximum(use.sum(axis=0), 1)
     nothing = ~use.any(axis=0)
-    sum2, _, worst = _errors(params, face, ref, use, rate_hz)
-    prior2, _, prior_worst = _errors(prior, face, ref, use, rate_hz)
+    sum2, _, worst = _errors(params, face, ref, (use,), rate_hz)
+    prior2, _, prior_worst = _errors(prior, face, ref, (use,), rate_hz)
 
     def rms(total: FloatArray) -> FloatArray:
         return np.where(nothing, np.nan, np.sqrt(total / count))
 
-    return WireFit(params=params, method=method, rms_c=rms(sum2), prior_rms_c=rms(prior2),
+    return WireFit(params=params, method=method, heating_shift_c=heat_c, cooling_shift_c=cool_c,
+                   rms_c=rms(sum2), prior_rms_c=rms(prior2),
                    max_c=np.where(nothing, np.nan, worst),
                    prior_max_c=np.where(nothing, np.nan, prior_worst),
                    fast_samples=np.asarray(fast_samples, dtype=np.int64))
