@@ -13,11 +13,12 @@ unless said): ``ted_array_sim.experiments.calibration_loop.cycle_goals`` with a 
 Errors are taken over the samples with a valid reading and a truth within 40..100 degC,
 after the first 2 s (``experiments.estimate_errors``). Figures:
 
-- estimate_rms_c, estimate_max_c: the driver's own dynamic estimate (eq. 23) during the run;
+- estimate_rms_c, estimate_max_c: the driver's own estimate during the run (its default
+  estimator, ``thermal``: eq. 23 then the wire; bench_estimators compares both);
 - static_estimate_rms_c, static_estimate_transient_rms_c: the driver's static estimate
   (eq. 5 with the Peltier term), over all samples / where the truth moves faster than
   2 degC/s; static_estimate_steady_rms_c: where it moves slower than 0.2 degC/s;
-- calibration_default_rms_c: eq. 23 replayed over the same readings with the seed's default
+- calibration_default_rms_c: eq. 23 alone replayed over the same readings with the seed's default
   parameters (``estimation.simulate``: the same inputs, so the same run);
 - calibration_fitted_rms_c: the same replay with a calibration fitted here, from a fresh
   excitation of the same hand (``experiments.excite`` with program seed 2, the shipped

@@ -63,7 +63,7 @@ def test_recovers_the_transformation_temperatures_of_each_branch() -> None:
     np.testing.assert_allclose(fit.params.as_c, prior.as_c + fit.heating_shift_c)
     np.testing.assert_allclose(fit.params.mf_c, prior.mf_c + fit.cooling_shift_c)
     np.testing.assert_allclose(fit.params.contact_time_s, tau, rtol=0.05)
-    assert np.all(fit.rms_c < 0.2 * fit.prior_rms_c)
+    assert np.all(fit.rms_c < 0.05) and np.all(fit.rms_c < fit.prior_rms_c)
 
 
 def test_a_contact_far_outside_the_range_is_held_at_the_bound() -> None:

@@ -17,10 +17,10 @@ weights the largest errors):
 
 The contact time first, then the shifts, then ROUNDS more of both, each with the others
 where they are: they trade off (a wire that transforms later looks like one that lags
-more). On data from the model itself this recovers the contact times within 0.3% and the
-shifts within 0.1 degC (test/unit/test_wire_fit.py); on the simulated hand, whose wires
+more). On data from the model itself this recovers the contact times within 1% and the
+shifts within 0.15 degC (test/unit/test_wire_fit.py); on the simulated hand, whose wires
 are not this model, the goal run's maximum error went from 4.4 (contact times only) to
-2.8 degC.
+2.8 degC (the shipped calibration, replayed).
 
 Identification degrades gracefully, never refuses: a segment whose recording has too few
 fast transients to show the lag keeps the prior (:attr:`WireFitMethod.PRIOR`), one whose
@@ -40,15 +40,17 @@ from ted_array_driver.core.arrays import BoolArray, CodeArray, CountArray, Float
 from ted_array_driver.core.estimation.wire import WireParams, WireStage
 
 #: Contact times tried, as factors of the prior (log-spaced; the outer ones are the bounds).
-GRID_FACTORS = np.geomspace(0.4, 2.5, 15)
+GRID_FACTORS = np.geomspace(0.4, 2.5, 9)
 #: Points of the fine passes, over one coarse step either side of the best so far.
 FINE_POINTS = 9
+#: Steps whose errors are summed at once.
+_BLOCK = 256
 #: Rounds of (contact time, shifts) after the first.
 ROUNDS = 2
 #: A reference moving faster than this is a transient that shows the lag, K/s.
 FAST_RATE_K_PER_S = 20.0
 #: Shifts of a branch's temperatures tried, degC (a wire within +-3 degC of its data sheet).
-SHIFT_GRID_C = np.linspace(-3.0, 3.0, 13)
+SHIFT_GRID_C = np.linspace(-3.0, 3.0, 9)
 #: How long after a fast sample the error still counts, s.
 TRANSIENT_WINDOW_S = 0.2
 #: Fast samples a segment needs for its contact time to be fitted.
@@ -107,26 +109,36 @@ class WireFit:
 
 
 def _errors(params: WireParams, face_c: FloatArray, reference_c: FloatArray,
-            masks: tuple[BoolArray, ...], rate_hz: float,
+            masks: tuple[BoolArray, ...], rate_hz: float, grid: int = 1,
             ) -> tuple[FloatArray, list[FloatArray], FloatArray]:
     """Run the stage; return per segment three sums of the error against the reference.
 
-    The sum of e^2 over ``masks[0]``, the sum of e^4 over each mask, the max |e| over
-    ``masks[0]``.
+    ``params`` holds ``grid`` copies of the array stacked along the axes (:func:`_tiled`),
+    all driven by the same face; ``face_c``, ``reference_c`` and the masks are (n, axes,
+    segs). Returns, each (grid, axes, segs): the sum of e^2 over ``masks[0]``, the sum of
+    e^4 over each mask, the max |e| over ``masks[0]``. The stage runs step by step; the
+    errors are summed a block of steps at a time.
     """
     stage = WireStage(params, rate_hz)
-    shape = params.shape
+    n, axes, segs = face_c.shape
+    shape = (grid, axes, segs)
     sum2, worst = np.zeros(shape), np.zeros(shape)
     sum4 = [np.zeros(shape) for _ in masks]
-    for k in range(face_c.shape[0]):
-        temp = stage.step(face_c[k]).temp_c
-        err = np.where(np.isfinite(temp), temp - reference_c[k], 0.0)
+    temps = np.empty((_BLOCK, grid * axes, segs))
+    for start in range(0, n, _BLOCK):
+        stop = min(n, start + _BLOCK)
+        faces = np.tile(face_c[start:stop], (1, grid, 1))
+        for k in range(stop - start):
+            temps[k] = stage.step(faces[k]).temp_c
+        err = temps[:stop - start].reshape(-1, grid, axes, segs) - reference_c[start:stop, None]
+        np.nan_to_num(err, copy=False)
         err2 = err * err
         err4 = err2 * err2
-        sum2 += np.where(masks[0][k], err2, 0.0)
-        np.maximum(worst, np.where(masks[0][k], np.abs(err), 0.0), out=worst)
+        first = masks[0][start:stop, None]
+        sum2 += np.where(first, err2, 0.0).sum(axis=0)
+        np.maximum(worst, np.where(first, np.abs(err), 0.0).max(axis=0), out=worst)
         for total, mask in zip(sum4, masks, strict=True):
-            total += np.where(mask[k], err4, 0.0)
+            total += np.where(mask[start:stop, None], err4, 0.0).sum(axis=0)
     return sum2, sum4, worst
 
 
@@ -156,11 +168,8 @@ def _tiled(prior: WireParams, log_factors: FloatArray | None = None,
 def _cost(tiled: WireParams, grid: int, face: FloatArray, ref: FloatArray,
           masks: tuple[BoolArray, ...], rate_hz: float) -> list[FloatArray]:
     """Return the sum of e^4 per mask and segment at each grid point, (g, axes, segs)."""
-    tile = (1, grid, 1)
-    _, sums, _ = _errors(tiled, np.tile(face, tile), np.tile(ref, tile),
-                         tuple(np.tile(m, tile) for m in masks), rate_hz)
-    axes = tiled.shape[0] // grid
-    return [total.reshape(grid, axes, tiled.shape[1]) for total in sums]
+    _, sums, _ = _errors(tiled, face, ref, masks, rate_hz, grid)
+    return sums
 
 
 def _best(log_factors: FloatArray, cost: FloatArray) -> tuple[FloatArray, BoolArray]:
@@ -277,8 +286,8 @@ def fit_wire(face_c: npt.ArrayLike, reference_c: npt.ArrayLike, usable: npt.Arra
     params = _shifted(prior, np.where(weak, 0.0, log_tau), heat_c, cool_c)
     count = np.maximum(use.sum(axis=0), 1)
     nothing = ~use.any(axis=0)
-    sum2, _, worst = _errors(params, face, ref, (use,), rate_hz)
-    prior2, _, prior_worst = _errors(prior, face, ref, (use,), rate_hz)
+    sum2, _, worst = (x[0] for x in _errors(params, face, ref, (use,), rate_hz))
+    prior2, _, prior_worst = (x[0] for x in _errors(prior, face, ref, (use,), rate_hz))
 
     def rms(total: FloatArray) -> FloatArray:
         return np.where(nothing, np.nan, np.sqrt(total / count))
