@@ -3,9 +3,9 @@
 Eq. 23 (:mod:`.arx`) turns V_S, P, Q and T_C into the temperature under the wire; the wire
 stage (:mod:`.wire`) adds what eq. 23 has no state for, the wire's own heat capacity on its
 contact and the latent heat and hysteresis of its transformation. Against the sim's truth,
-over the goal-cycling run of ``bench_estimate_accuracy``, that takes the maximum error from
-~9.9 to ~3 degC and the RMS from 0.62 to 0.28, at ~10 us more per step; the wire stage's
-fraction is a sensorless estimate of each segment's austenite fraction.
+over the goal-cycling run of ``bench_estimators``, that takes the maximum error from ~11 to
+~3.4 degC and the RMS from 0.66 to 0.28, at ~23 us more per step (34 us for 96 segments);
+the wire stage's fraction is a sensorless estimate of each segment's austenite fraction.
 
 Gaps are eq. 23's: a segment INVALID there has no face, and its wire restarts at the face
 when readings return (:class:`.wire.WireStage`).
