@@ -35,9 +35,9 @@ The ``thermal`` estimator's wire stage adds a section, and with it the format be
 ``ted_array_calibration/2`` (a file without it stays ``/1``, and both load)::
 
     wire:                      # optional; each segment's wire
-      contact_time_s:  [[...]] # C_wire / G, s, finite, > 0
-      heating_shift_c: [[...]] # As, Af from the driver's as_c, af_c, degC, finite
-      cooling_shift_c: [[...]] # Mf, Ms from the driver's mf_c, ms_c, degC, finite
+      contact_time_s:  [[...]] # C_wire / G, s, in (0, 1]
+      heating_shift_c: [[...]] # As, Af from the driver's as_c, af_c, degC, within +-10
+      cooling_shift_c: [[...]] # Mf, Ms from the driver's mf_c, ms_c, degC, within +-10
       method:          [[...]] # fitted | bounded | prior (identification.wire_fit)
       rms_c:           [[...]] # wire stage against the reference, degC (.nan: no data)
       prior_rms_c:     [[...]] # the same with the data-sheet prior, degC
@@ -222,13 +222,14 @@ class WireCalibration:
 
     def __post_init__(self) -> None:
         tau = np.array(self.contact_time_s, dtype=np.float64)
-        if tau.ndim != 2 or not np.all(np.isfinite(tau) & (tau > 0.0)):
-            raise CalibrationError('wire.contact_time_s must be a grid of finite values > 0')
+        if tau.ndim != 2 or not np.all(np.isfinite(tau) & (tau > 0.0) & (tau <= 1.0)):
+            raise CalibrationError('wire.contact_time_s must be a grid of values in (0, 1] s')
         object.__setattr__(self, 'contact_time_s', tau)
         for name in ('heating_shift_c', 'cooling_shift_c', 'rms_c', 'prior_rms_c'):
             object.__setattr__(self, name, np.array(getattr(self, name), dtype=np.float64))
-        if not np.all(np.isfinite(self.heating_shift_c) & np.isfinite(self.cooling_shift_c)):
-            raise CalibrationError('wire shifts must be finite')
+        if not np.all((np.abs(self.heating_shift_c) <= 10.0)
+                      & (np.abs(self.cooling_shift_c) <= 10.0)):
+            raise CalibrationError('wire shifts must be finite and within +-10 degC')
         method = np.array(self.method, dtype=np.uint8)
         if not np.all(np.isin(method, [int(m) for m in WireFitMethod])):
             raise CalibrationError('wire.method holds an unknown code')

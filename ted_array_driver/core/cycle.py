@@ -211,11 +211,12 @@ class ArrayDriver:
         """Swap in a new run-time configuration (read-only parts must not change)."""
         old = self.config
         fixed = ('can', 'axes', 'estimation_rate_hz', 'calibration_file', 'start_enabled',
-                 'frame_id')
+                 'frame_id', 'estimator')
         changed = [name for name in fixed if getattr(config, name) != getattr(old, name)]
         if changed:
             raise ConfigError(f'read-only parameter(s) cannot change at run time: '
                               f'{", ".join(changed)}')
+        self.estimator.set_alloy(old.segments.transformation_c, config.segments.transformation_c)
         self.config = config
         self.planner.set_params(config.segments)
         self.controller.set_params(config.control)
@@ -545,10 +546,9 @@ class ArrayDriver:
             self._excitation_step += 1
             if self._excitation_step >= program.steps:
                 self._excitation = None
-        # The temperatures that decide about heating (the hottest wins) and cooling: the
-        # estimate, eq. 23's face (under the wire: hotter while heating) and the feedback if
-        # another. Not the static estimate in dynamic mode: in a heating transient it reads
-        # 20-50 degC above the wire (the seed's reason for eq. 23), stopping heating early.
+        # Heating and cooling are judged on the hottest and coldest of the estimate, eq. 23's
+        # face (hotter than the wire while heating) and the feedback if another; not on the
+        # static estimate in dynamic mode (20-50 degC above the wire in a heating transient).
         face_c = self.estimator.face_c
         if cfg.feedback == 'static':
             # The static estimate needs this cycle's reading; a bridged gap has only the

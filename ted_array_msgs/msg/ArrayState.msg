@@ -59,4 +59,6 @@ uint8[] goal_hot_segments        # requested number of hot segments
 uint8[] hot_segments             # segments currently in PHASE_HOT
 uint8[] board_status             # BOARD_* constants
 float32[] contraction            # estimated contraction: mean austenite fraction of the axis's
-                                 # segments, the share of its full stroke (NaN: arx)
+                                 # segments, the share of its full stroke (NaN: arx, or a
+                                 # segment of the axis never estimated; a segment without a
+                                 # reading keeps its last fraction)

@@ -115,10 +115,14 @@ def test_a_segment_driven_into_the_limit_gets_no_heating_there(estimator: str) -
     loop.driver.set_override(override)
     at_limit, heated_at_limit = [], []
 
+    hottest: list[float] = []
+
     def check(lp: Loopback, state) -> None:
         # The hotter of the estimate and eq. 23's face (the same for arx): the thermal
         # estimator's wire lags its face while heating, and the face stops the heating.
-        hot = np.fmax(state.temperature_c[4], lp.driver.estimator.face_c[4]) >= LIMIT_C
+        guard = np.fmax(state.temperature_c[4], lp.driver.estimator.face_c[4])
+        hottest.append(float(np.nanmax(guard)))
+        hot = guard >= LIMIT_C
         at_limit.append(int(np.count_nonzero(hot)))
         heated_at_limit.append(int(np.count_nonzero(state.duty[4][hot] > 0.0)))
 
@@ -127,5 +131,7 @@ def test_a_segment_driven_into_the_limit_gets_no_heating_there(estimator: str) -
         # Eq. 23 overshoots its setpoint (the limit) and meets the gate; the thermal
         # estimator's wire creeps up to it from below, and its face with it.
         assert sum(at_limit) > 0, 'the estimate never reached the limit: the test proves nothing'
+    else:
+        assert max(hottest) > LIMIT_C - 1.0, 'never near the limit: the test proves nothing'
     assert sum(heated_at_limit) == 0
     assert np.nanmax(loop.sim.plant.sma_temp_c[4]) < LIMIT_C + 3.0

@@ -10,6 +10,7 @@ import pytest
 from ted_array_driver.core.calibration_file import WireCalibration
 from ted_array_driver.core.cycle import ArrayDriver
 from ted_array_driver.core.cycle_state import CycleState
+from ted_array_driver.core.errors import ConfigError
 from ted_array_driver.core.estimation import DynamicEstimator, seed_params
 from ted_array_driver.core.estimation.thermal import ThermalEstimator, make_estimator
 from ted_array_driver.core.estimation.wire import wire_prior
@@ -113,3 +114,28 @@ def test_the_cycle_reports_the_austenite_fraction_against_the_truth(estimator: s
     assert np.sqrt(np.mean((estimated - truth) ** 2)) < 0.05
     contraction = estimated.mean(axis=2)[:, [0, 5]]
     assert np.abs(contraction - truth.mean(axis=2)[:, [0, 5]]).max() < 0.15
+
+
+def test_an_alloy_changed_at_run_time_moves_the_wire_and_keeps_its_state() -> None:
+    shape = ArrayShape(12, 8)
+    wire = WireCalibration(shape.full(0.03), shape.full(1.0), shape.full(-0.5),
+                           np.zeros(shape.shape, np.uint8), shape.full(0.3), shape.full(0.4))
+    loop = Loopback(default_driver_config(), shipped_params(), wire=wire, seed=SIM_SEED)
+    loop.keep_states = False
+    loop.driver.set_goals([0], [8])
+    loop.run(2.0)
+    estimator = loop.driver.estimator
+    assert isinstance(estimator, ThermalEstimator)
+    before = estimator.fraction.copy()
+    assert before[0].min() == 1.0
+    loop.driver.set_config(loop.config.with_changes(as_c=70.0, af_c=80.0))
+    p = estimator.wire.params
+    assert np.all(p.as_c == 71.0) and np.all(p.af_c == 81.0) and np.all(p.mf_c == 41.5)
+    np.testing.assert_array_equal(estimator.fraction, before)   # hot wires stay hot
+    # The estimator is read-only, and an alloy the shifts would turn inside out is refused
+    # with nothing changed.
+    with pytest.raises(ConfigError, match='estimator'):
+        loop.driver.set_config(loop.driver.config.with_changes(estimator='arx'))
+    with pytest.raises(ConfigError):
+        estimator.set_alloy((42.0, 52.0, 70.0, 80.0), (42.0, 52.0, 40.0, 80.0))
+    assert np.all(estimator.wire.params.as_c == 71.0)

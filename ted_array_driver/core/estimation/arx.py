@@ -174,6 +174,9 @@ class DynamicEstimator:
         """The estimate read as the TED's top face (the thermal estimator's first stage)."""
         return self._output.temp_c
 
+    def set_alloy(self, old_c: tuple[float, ...], new_c: tuple[float, ...]) -> None:
+        """Nothing to do: eq. 23 has no transformation temperatures (see ThermalEstimator)."""
+
     @property
     def fraction(self) -> FloatArray:
         """NaN everywhere: eq. 23 has no wire state (the thermal estimator has a fraction)."""

@@ -14,6 +14,7 @@ when readings return (:class:`.wire.WireStage`).
 from __future__ import annotations
 
 from ted_array_driver.core.arrays import BoolArray, FloatArray
+from ted_array_driver.core.errors import CalibrationError, ConfigError
 from ted_array_driver.core.estimation.arx import DynamicEstimator, EstimatorOutput
 from ted_array_driver.core.estimation.params import EstimatorParams
 from ted_array_driver.core.estimation.status import DEFAULT_MAX_BRIDGE_S, DEFAULT_MAX_HOLD_S
@@ -47,6 +48,24 @@ class ThermalEstimator:
     def fraction(self) -> FloatArray:
         """Austenite fraction of each wire segment, 0..1 (NaN before its first estimate)."""
         return self.wire.output.fraction
+
+    def set_alloy(self, old_c: tuple[float, ...], new_c: tuple[float, ...]) -> None:
+        """Move the wire's (Mf, Ms, As, Af) by the alloy's change, ``old_c`` to ``new_c``.
+
+        For ``mf_c`` .. ``af_c`` set at run time: the calibration's shifts and the wire's
+        state are kept. Raises ConfigError, changing nothing, if the loop's order would break.
+        """
+        if tuple(old_c) == tuple(new_c):
+            return
+        p = self.wire.params
+        mf, ms, as_, af = (new - old for new, old in zip(new_c, old_c, strict=True))
+        try:
+            moved = WireParams(p.contact_time_s, p.latent_temp_k, p.mf_c + mf, p.ms_c + ms,
+                               p.as_c + as_, p.af_c + af)
+        except CalibrationError as exc:
+            raise ConfigError("the new transformation temperatures with the calibration's "
+                              f'wire shifts: {exc}') from exc
+        self.wire.set_params(moved)
 
     def step(self, heat_exchanger_c: float, joule_a2: FloatArray, seebeck_v: FloatArray,
              valid: BoolArray | None = None, *, peltier_w: FloatArray) -> EstimatorOutput:

@@ -11,9 +11,14 @@ state, an enthalpy per segment, driven by the face estimate::
     tau = C_w / G                       (contact_time_s, s)
     H = T_w + (L / c_p) xi              (enthalpy over C_w, degC; latent_temp_k = L / c_p)
 
-discretised exactly over one estimation step with the face held (``a = exp(-dt / tau)``):
-the sensible update ``T* = a T_w + (1 - a) T_face`` comes first, then the enthalpy
-``H = T* + (L / c_p) xi`` is shared between temperature and fraction on the hysteresis loop.
+stepped at the estimation rate with the face held over the step: the sensible update
+``T* = a T_w + (1 - a) T_face``, ``a = exp(-dt / tau)``, exact outside the band, comes first,
+then the enthalpy ``H = T* + (L / c_p) xi`` is shared between temperature and fraction on the
+hysteresis loop. On a latent plateau that split relaxes faster than the plateau's own time
+constant (tau (1 + L / (c_p (Af - As)))), more so the longer the step: at 50 Hz a wire
+stepped from 60 to 90 degC reads 81.6 degC after 0.1 s, 85.4 at 200 Hz. The contact time
+fitted at a rate absorbs it there (identification.wire_fit): calibrate at the rate
+the driver runs.
 The loop has linear major branches (heating ``xi = (T - As) / (Af - As)``, cooling
 ``xi = (T - Mf) / (Ms - Mf)``): the fraction rises only on the heating branch, falls only on
 the cooling branch and stays put inside the loop, so on a branch the wire sits on a latent
@@ -177,16 +182,9 @@ class WireStage:
     def __init__(self, params: WireParams, rate_hz: float) -> None:
         if not (math.isfinite(rate_hz) and rate_hz > 0.0):
             raise ValueError(f'rate_hz must be finite and > 0, got {rate_hz!r}')
-        self.params = params
         self.rate_hz = float(rate_hz)
         shape = params.shape
-        self._a = np.exp(-1.0 / (self.rate_hz * params.contact_time_s))
-        p = params
-        self._heat_span = p.af_c - p.as_c + p.latent_temp_k
-        self._cool_span = p.ms_c - p.mf_c + p.latent_temp_k
-        self._gain = 1.0 - self._a
-        self._heat_rate = 1.0 / self._heat_span
-        self._cool_rate = 1.0 / self._cool_span
+        self._set_coefficients(params)
         self._all_known = False
         self._buffers = tuple(np.empty(shape) for _ in range(3))
         self._temp = np.full(shape, math.nan)
@@ -198,6 +196,26 @@ class WireStage:
         self._out = WireOutput(self._out_temp.view(), self._out_fraction.view())
         for view in self._out:
             view.setflags(write=False)
+
+    def _set_coefficients(self, params: WireParams) -> None:
+        self.params = p = params
+        self._a = np.exp(-1.0 / (self.rate_hz * p.contact_time_s))
+        self._gain = 1.0 - self._a
+        self._heat_rate = 1.0 / (p.af_c - p.as_c + p.latent_temp_k)
+        self._cool_rate = 1.0 / (p.ms_c - p.mf_c + p.latent_temp_k)
+
+    def set_params(self, params: WireParams) -> None:
+        """Take new parameters of the same shape, keeping each segment's state.
+
+        A known segment's fraction is projected into the new loop.
+        """
+        if params.shape != self.params.shape:
+            raise ValueError(f'wire parameters of shape {params.shape} for a stage of '
+                             f'{self.params.shape}')
+        self._set_coefficients(params)
+        known = self._known
+        projected = project_into_loop(np.where(known, self._temp, 0.0), self._fraction, params)
+        np.copyto(self._fraction, projected, where=known)
 
     @property
     def output(self) -> WireOutput:
@@ -261,8 +279,8 @@ class WireStage:
         with np.errstate(invalid='ignore'):
             sensible = np.where(start, temp, self._a * temp + (1.0 - self._a) * face_c)
             enthalpy = sensible + p.latent_temp_k * self._fraction
-            rising = np.clip((enthalpy - p.as_c) / self._heat_span, 0.0, 1.0)
-            falling = np.clip((enthalpy - p.mf_c) / self._cool_span, 0.0, 1.0)
+            rising = np.clip((enthalpy - p.as_c) * self._heat_rate, 0.0, 1.0)
+            falling = np.clip((enthalpy - p.mf_c) * self._cool_rate, 0.0, 1.0)
         fraction = np.where(rising > self._fraction, rising,
                             np.where(falling < self._fraction, falling, self._fraction))
         np.copyto(self._fraction, fraction, where=finite)

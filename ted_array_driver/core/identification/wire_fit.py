@@ -226,14 +226,15 @@ def _fit_shifts(params: WireParams, heat_c: FloatArray, cool_c: FloatArray,
 
 def fit_wire(face_c: npt.ArrayLike, reference_c: npt.ArrayLike, usable: npt.ArrayLike,
              prior: WireParams, rate_hz: float) -> WireFit:
-    """Fit each segment's contact time (module docstring).
+    """Fit each segment's contact time and branch shifts (module docstring).
 
     Args:
         face_c: face estimate (eq. 23 open-loop over the recording), degC, (n, axes, segs);
             NaN where there is none.
         reference_c: reference wire temperature, degC, (n, axes, segs).
         usable: samples to compare, bool, (n, axes, segs).
-        prior: the parameters whose contact time is the grid's centre; the others are kept.
+        prior: the data sheet's parameters: the contact time the grid is scaled from, the
+            transformation temperatures the shifts are counted from, the latent heat kept.
         rate_hz: the recording's rate, Hz.
 
     """
@@ -255,9 +256,9 @@ def fit_wire(face_c: npt.ArrayLike, reference_c: npt.ArrayLike, usable: npt.Arra
         transient[lag:] |= fast[:fast.shape[0] - lag + 1]
     weighted = use & transient
     # The contact time over its range (on the transients), then the branches' shifts over
-    # theirs (on every sample: a branch shows in the latent plateaus), then both refined in
-    # turn on finer grids around the best so far (they trade off: a wire that transforms
-    # later looks like one that lags more).
+    # theirs (on every sample: a branch shows in its latent plateau), then ROUNDS more of
+    # both, the contact time on a finer grid around its best (they trade off: a wire that
+    # transforms later looks like one that lags more).
     zero = np.zeros((axes, segs))
     coarse = np.broadcast_to(np.log(GRID_FACTORS)[:, None, None],
                              (GRID_FACTORS.size, axes, segs))
