@@ -77,7 +77,7 @@ def calibrate_recording(recording: Recording, source: str, allow_partial: bool,
 
 def fit_wire_stage(recording: Recording, params: EstimatorParams,
                    prior: WireParams | None = None) -> WireCalibration:
-    """Fit the wire stage's contact times behind eq. 23's face over ``recording``.
+    """Fit the wire stage's contact times and branch shifts behind eq. 23's face.
 
     The face is eq. 23 run open-loop with ``params`` on the recording's readings, as the
     driver runs it; ``prior`` defaults to the data sheet's (Flexinol 70 degC, the driver's

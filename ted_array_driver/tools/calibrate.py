@@ -24,7 +24,8 @@ What it does:
    missing message is a gap (invalid samples), not a shifted time axis.
 3. Builds the :class:`~ted_array_driver.core.identification.Recording`, with the Peltier work
    ``Q = current_a * duty * seebeck_v`` per sample, and runs the identification (eq. 5 with
-   the Peltier term, eq. 23: :func:`ted_array_driver.core.calibration_fit.calibrate_recording`).
+   the Peltier term, eq. 23, then the thermal estimator's wire: contact time and branch
+   shifts: :func:`ted_array_driver.core.calibration_fit.calibrate_recording`).
 4. Writes the calibration YAML atomically (:meth:`Calibration.save`) and, with ``--report``,
    the figures and ``summary.txt`` (:mod:`ted_array_driver.tools.report`).
 
