@@ -9,6 +9,8 @@ simulator's truth:
   flip_time_standby_s / flip_time_naive_s: median flip time over all of them (truth:
   austenite fraction > 0.95 / < 0.05); flip_time_ratio: standby over naive (issue
   acceptance: <= 0.6); flip_time_ratio_reported: the same on the driver's reported phase;
+  flip_time_reported_standby_s: the standby strategy's median on the reported phase (its
+  lag behind the truth is the phase logic's: the dwell under arx, the sigmas under thermal);
   flips_missed: flips (truth) not done within the 8 s, both strategies together.
 - tracking (the seed's Fig. 10): segment (0, 3) held at 70 degC for 10 s, then 85 / 70 degC
   alternately every 5 s for 60 s, the proportional law at the default kp, the others idle
@@ -48,6 +50,7 @@ def run() -> dict[str, float]:
         'flip_time_standby_s': flips.standby.median_s,
         'flip_time_naive_s': flips.naive.median_s,
         'flip_time_ratio_reported': flips.ratio_reported,
+        'flip_time_reported_standby_s': flips.standby.median_reported_s,
         'flips_missed': float(missed),
         'tracking_mean_error_reference_c': m['reference'].mean_error_c,
         'tracking_mean_error_dynamic_c': m['dynamic'].mean_error_c,

@@ -12,17 +12,26 @@ replayed over its readings. Figures, degC unless said:
   the tendon's contraction (share of its full stroke), the worst over the three plants;
 - phase_wrong_calls_per_1000, phase_wrong_calls_arx_per_1000: the driver's phase calls on
   the default plant that the truth contradicts (experiments.estimators), with each
-  estimator in the loop.
+  estimator in the loop;
+- uncertainty_within_1sigma, _2sigma: the share of the thermal estimate's errors within
+  1 (2) of its sigmas, the lowest over the three plants (0.68 and 0.95 for a Gaussian);
+  uncertainty_transient_1sigma, _2sigma: the same in the second after a current reversal;
+- guard_overshoot_c, guard_overshoot_no_sigma_c: on the default plant, how far the truth
+  came above what the safety gate judges while heating (eq. 23's face and the estimate plus
+  GUARD_SIGMAS sigmas; without the sigmas).
 
 Run: ``python -m bench bench_estimators`` (about two and a half minutes: two excitations).
 """
 
 from __future__ import annotations
 
+from ted_array_driver.core.safety import GUARD_SIGMAS
 from ted_array_sim.experiments.estimators import (
     PLANTS,
+    coverage,
     errors,
     goal_run,
+    guard_overshoot_c,
     phase_wrong_calls_per_1000,
     plant_calibration,
     replay,
@@ -33,6 +42,8 @@ def run() -> dict[str, float]:
     figures: dict[str, float] = {}
     worst = {key: 0.0 for key in ('thermal_rms', 'thermal_max', 'arx_rms', 'arx_max',
                                   'fraction', 'contraction')}
+    cover = {key: 1.0 for key in ('within_1sigma', 'within_2sigma', 'transient_1sigma',
+                                  'transient_2sigma')}
     for name in PLANTS:
         calibration = plant_calibration(name)
         trace = goal_run(name, calibration)
@@ -43,10 +54,18 @@ def run() -> dict[str, float]:
               f'thermal rms {thermal.rms_c:.3f} p99 {thermal.p99_c:.3f} max '
               f'{thermal.max_c:.3f}; fraction rms {thermal.fraction_rms:.4f}, contraction '
               f'rms {thermal.contraction_rms:.4f}', flush=True)
+        within = coverage(trace, result.thermal_c, result.sigma_c)
+        print(f'   {name}: within 1 / 2 sigma {within.within_1sigma:.3f} / '
+              f'{within.within_2sigma:.3f}; after a reversal {within.transient_1sigma:.3f} / '
+              f'{within.transient_2sigma:.3f}', flush=True)
+        for key in cover:
+            cover[key] = min(cover[key], getattr(within, key))
         if name == 'default':
             figures['phase_wrong_calls_per_1000'] = phase_wrong_calls_per_1000(trace)
             figures['phase_wrong_calls_arx_per_1000'] = phase_wrong_calls_per_1000(
                 goal_run(name, calibration, estimator='arx'))
+            figures['guard_overshoot_c'] = guard_overshoot_c(trace, result, GUARD_SIGMAS)
+            figures['guard_overshoot_no_sigma_c'] = guard_overshoot_c(trace, result, 0.0)
             for label, e in (('thermal', thermal), ('arx', arx)):
                 figures[f'estimate_{label}_rms_c'] = e.rms_c
                 figures[f'estimate_{label}_p99_c'] = e.p99_c
@@ -63,5 +82,6 @@ def run() -> dict[str, float]:
         'estimate_arx_variants_max_c': worst['arx_max'],
         'fraction_rms': worst['fraction'],
         'contraction_rms': worst['contraction'],
+        **{f'uncertainty_{key}': value for key, value in cover.items()},
     })
     return figures

@@ -43,6 +43,11 @@ The ``thermal`` estimator's wire stage adds a section, and with it the format be
       prior_rms_c:     [[...]] # the same with the data-sheet prior, degC
 
 Files without it give the ``thermal`` estimator the prior (core/estimation/wire.py).
+Format ``ted_array_calibration/3`` is ``/2`` whose wire section also holds the estimate's
+uncertainty (core/estimation/uncertainty.py; a ``/2`` file gives its prior)::
+
+      sigma_floor_c:     [[...]] # 1 sigma at rest, degC, in [0.01, 20]
+      sigma_rate_gain_s: [[...]] # its growth per K/s of the face's recent motion, s, [0, 1]
 
 Q = i * duty * V_S, the Peltier work's input (see :mod:`ted_array_driver.core.estimation`), came
 after the first files: files without ``e_ss_c_per_w`` (and ``peltier_term``) still load, as
@@ -75,6 +80,7 @@ from ted_array_driver import __version__
 from ted_array_driver.core.atomic_write import atomic_write_text
 from ted_array_driver.core.errors import CalibrationError
 from ted_array_driver.core.estimation import SEED_ESTIMATION_RATE_HZ, EstimatorParams, seed_params
+from ted_array_driver.core.estimation.uncertainty import UncertaintyParams
 from ted_array_driver.core.estimation.wire import WireParams
 from ted_array_driver.core.geometry import DEFAULT_SHAPE, ArrayShape
 from ted_array_driver.core.identification import FitMethod, Identification, PeltierTerm
@@ -83,6 +89,8 @@ from ted_array_driver.core.identification.wire_fit import WireFit, WireFitMethod
 FORMAT = 'ted_array_calibration/1'
 #: The format of a file with a ``wire`` section.
 FORMAT_WIRE = 'ted_array_calibration/2'
+#: ... whose wire section has the uncertainty's keys.
+FORMAT_UNCERTAINTY = 'ted_array_calibration/3'
 SEED_SOURCE = 'seed defaults'
 
 FloatArray = npt.NDArray[np.float64]
@@ -102,6 +110,7 @@ _OPTIONAL_TOP = ('quality', 'wire')
 _WIRE_FLOATS = ('contact_time_s', 'heating_shift_c', 'cooling_shift_c', 'rms_c', 'prior_rms_c')
 _WIRE_KEYS = ('contact_time_s', 'heating_shift_c', 'cooling_shift_c', 'method', 'rms_c',
               'prior_rms_c')
+_SIGMA_KEYS = ('sigma_floor_c', 'sigma_rate_gain_s')
 _WIRE_METHOD_NAMES = {method: method.name.lower() for method in WireFitMethod}
 _METHOD_NAMES = {method: method.name.lower() for method in FitMethod}
 _PELTIER_NAMES = {term: term.name.lower() for term in PeltierTerm}
@@ -211,6 +220,7 @@ class WireCalibration:
         method: :class:`~ted_array_driver.core.identification.wire_fit.WireFitMethod` codes.
         rms_c, prior_rms_c: the wire stage against the reference with the result and with
             the prior, degC (NaN: no data).
+        sigma: the estimate's uncertainty, or None (format /2: the prior's).
     """
 
     contact_time_s: FloatArray
@@ -219,6 +229,7 @@ class WireCalibration:
     method: CodeArray
     rms_c: FloatArray
     prior_rms_c: FloatArray
+    sigma: UncertaintyParams | None = None
 
     def __post_init__(self) -> None:
         tau = np.array(self.contact_time_s, dtype=np.float64)
@@ -234,14 +245,15 @@ class WireCalibration:
         if not np.all(np.isin(method, [int(m) for m in WireFitMethod])):
             raise CalibrationError('wire.method holds an unknown code')
         object.__setattr__(self, 'method', method)
-        if any(np.shape(getattr(self, n)) != tau.shape for n in _WIRE_KEYS):
+        if any(np.shape(getattr(self, n)) != tau.shape for n in _WIRE_KEYS) or (
+                self.sigma is not None and self.sigma.shape != tau.shape):
             raise CalibrationError('wire arrays must share one shape')
 
     @classmethod
-    def from_fit(cls, fit: WireFit) -> WireCalibration:
+    def from_fit(cls, fit: WireFit, sigma: UncertaintyParams | None = None) -> WireCalibration:
         """Keep what a :func:`~ted_array_driver.core.identification.wire_fit.fit_wire` found."""
         return cls(fit.params.contact_time_s, fit.heating_shift_c, fit.cooling_shift_c,
-                   fit.method, fit.rms_c, fit.prior_rms_c)
+                   fit.method, fit.rms_c, fit.prior_rms_c, sigma)
 
     def apply(self, alloy: WireParams) -> WireParams:
         """Return ``alloy`` (the driver's prior) with these contact times and shifts."""
@@ -274,6 +286,13 @@ class Calibration:
         if self.wire is not None and self.wire.contact_time_s.shape != self.params.shape:
             raise CalibrationError(f'wire shape {self.wire.contact_time_s.shape} does not '
                                    f'match the parameters {self.params.shape}')
+
+    @property
+    def format(self) -> str:
+        """The file format this calibration is written in (module docstring)."""
+        if self.wire is None:
+            return FORMAT
+        return FORMAT_WIRE if self.wire.sigma is None else FORMAT_UNCERTAINTY
 
     def with_wire(self, wire: WireCalibration | None) -> Calibration:
         """Return this calibration with the wire section replaced."""
@@ -355,7 +374,7 @@ class Calibration:
         """Return the YAML document (plain Python types) of this calibration."""
         p = self.params
         document: dict[str, Any] = {
-            'format': FORMAT if self.wire is None else FORMAT_WIRE,
+            'format': self.format,
             'axes': self.shape[0],
             'segments_per_axis': self.shape[1],
             'rate_hz': float(p.rate_hz),
@@ -379,6 +398,9 @@ class Calibration:
             wire['method'] = [[_WIRE_METHOD_NAMES[WireFitMethod(int(c))] for c in row]
                               for row in w.method]
             document['wire'] = {key: wire[key] for key in _WIRE_KEYS}
+            if w.sigma is not None:
+                document['wire'].update(sigma_floor_c=w.sigma.floor_c.tolist(),
+                                        sigma_rate_gain_s=w.sigma.rate_gain_s.tolist())
         return document
 
     def to_yaml(self) -> str:
@@ -399,12 +421,13 @@ class Calibration:
         missing = [k for k in _TOP_KEYS if k not in _OPTIONAL_TOP and k not in document]
         if missing:
             raise CalibrationError(f'missing key(s): {", ".join(missing)}')
-        if document['format'] not in (FORMAT, FORMAT_WIRE):
+        formats = (FORMAT, FORMAT_WIRE, FORMAT_UNCERTAINTY)
+        if document['format'] not in formats:
             raise CalibrationError(f'format is {document["format"]!r}, this software reads '
-                                   f'{FORMAT!r} and {FORMAT_WIRE!r}')
-        if ('wire' in document) != (document['format'] == FORMAT_WIRE):
-            raise CalibrationError(f'a wire section needs format {FORMAT_WIRE!r}, and that '
-                                   'format needs one')
+                                   f'{", ".join(map(repr, formats))}')
+        if ('wire' in document) != (document['format'] != FORMAT):
+            raise CalibrationError(f'a wire section needs format {FORMAT_WIRE!r} or '
+                                   f'{FORMAT_UNCERTAINTY!r}, and those formats need one')
         found = (document['axes'], document['segments_per_axis'])
         if found != shape.shape:
             raise CalibrationError(f'shape {found[0]} x {found[1]} does not match the array '
@@ -439,11 +462,20 @@ class Calibration:
             quality = CalibrationQuality(**values)
         wire = None
         if 'wire' in document:
-            w = _mapping('wire', document['wire'], _WIRE_KEYS)
+            with_sigma = document['format'] == FORMAT_UNCERTAINTY
+            w = _mapping('wire', document['wire'], _WIRE_KEYS + (_SIGMA_KEYS if with_sigma
+                                                                 else ()))
             arrays = {key: _grid(f'wire.{key}', w[key], shape) for key in _WIRE_FLOATS}
+            sigma = None
+            if with_sigma:
+                try:
+                    sigma = UncertaintyParams(*(_grid(f'wire.{key}', w[key], shape)
+                                                for key in _SIGMA_KEYS))
+                except CalibrationError as exc:
+                    raise CalibrationError(f'wire: {exc}') from exc
             wire = WireCalibration(
                 method=_code_grid('wire.method', w['method'], _WIRE_METHOD_NAMES, shape),
-                **arrays)
+                sigma=sigma, **arrays)
         return cls(params, provenance, quality, wire)
 
     @classmethod

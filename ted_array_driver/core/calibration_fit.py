@@ -18,7 +18,8 @@ from ted_array_driver.core.estimation import (
     seed_params,
     simulate,
 )
-from ted_array_driver.core.estimation.wire import WireParams, wire_prior
+from ted_array_driver.core.estimation.uncertainty import uncertainty_prior
+from ted_array_driver.core.estimation.wire import WireParams, simulate_wire, wire_prior
 from ted_array_driver.core.geometry import ArrayShape
 from ted_array_driver.core.identification import (
     FitFailure,
@@ -27,6 +28,7 @@ from ted_array_driver.core.identification import (
     Recording,
     identify,
 )
+from ted_array_driver.core.identification.uncertainty_fit import fit_uncertainty
 from ted_array_driver.core.identification.wire_fit import fit_wire
 
 
@@ -77,16 +79,23 @@ def calibrate_recording(recording: Recording, source: str, allow_partial: bool,
 
 def fit_wire_stage(recording: Recording, params: EstimatorParams,
                    prior: WireParams | None = None) -> WireCalibration:
-    """Fit the wire stage's contact times and branch shifts behind eq. 23's face.
+    """Fit the wire stage's contact times and branch shifts, then the estimate's uncertainty.
 
     The face is eq. 23 run open-loop with ``params`` on the recording's readings, as the
     driver runs it; ``prior`` defaults to the data sheet's (Flexinol 70 degC, the driver's
-    default transformation temperatures). Never raises for lack of data: such a segment
-    keeps the prior, with its reason (:mod:`~ted_array_driver.core.identification.wire_fit`).
+    default transformation temperatures). The uncertainty's variance model is fitted to the
+    thermal estimate's residuals with the fitted wire
+    (:mod:`~ted_array_driver.core.identification.uncertainty_fit`). Never raises for lack of
+    data: such a segment keeps the prior, with its reason
+    (:mod:`~ted_array_driver.core.identification.wire_fit`).
     """
+    shape = ArrayShape(*recording.shape)
     face = simulate(params, recording.heat_exchanger_c, recording.joule_a2,
                     recording.seebeck_v, recording.usable, DEFAULT_MAX_HOLD_S,
                     peltier_w=recording.peltier_w).temp_c
     fit = fit_wire(face, recording.reference_c, recording.usable,
-                   prior or wire_prior(ArrayShape(*recording.shape)), recording.rate_hz)
-    return WireCalibration.from_fit(fit)
+                   prior or wire_prior(shape), recording.rate_hz)
+    estimate, _ = simulate_wire(fit.params, face, recording.rate_hz)
+    sigma = fit_uncertainty(estimate, face, recording.reference_c, recording.usable,
+                            recording.rate_hz, uncertainty_prior(shape))
+    return WireCalibration.from_fit(fit, sigma.params)

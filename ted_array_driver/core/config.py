@@ -215,7 +215,11 @@ DRIVER_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('standby_margin_c', 'float', 'idle hot segments held at Ms + margin, idle cold '
               'ones at As - margin, degC', minimum=0.0, maximum=20.0),
     ParamSpec('phase_dwell_s', 'float', 'a segment is hot (cold) once its estimate has stayed '
-              'beyond the threshold this long, s', minimum=0.0, maximum=5.0),
+              'beyond the threshold this long, s (an estimate without a sigma)', minimum=0.0,
+              maximum=5.0),
+    ParamSpec('phase_sigma', 'float', 'an estimate with a sigma (thermal, dynamic feedback): '
+              'hot (cold) once this many sigmas beyond the threshold, no dwell; 0: the dwell',
+              minimum=0.0, maximum=10.0),
     # ROS interface
     ParamSpec('start_enabled', 'bool', 'enable the outputs on activation (else wait for the '
               'enable service)', read_only=True),
@@ -308,6 +312,7 @@ class DriverConfig:
                 cold_setpoint_c=float(v['cold_setpoint_c']),
                 standby_margin_c=float(v['standby_margin_c']),
                 dwell_s=float(v['phase_dwell_s']),
+                phase_sigma=float(v['phase_sigma']),
                 strategy=Strategy(v['strategy'])),
             start_enabled=bool(v['start_enabled']),
             autostart=bool(v['autostart']),

@@ -54,7 +54,7 @@ from ted_array_driver.core.protocol import (
     SeebeckFrame,
     bus_load,
 )
-from ted_array_driver.core.safety import implausible, limit_duty
+from ted_array_driver.core.safety import guard_temperatures, implausible, limit_duty
 from ted_array_driver.core.segments import Phase, SegmentPlanner
 
 #: A segment whose Seebeck reading repeats bit for bit this many reports is stuck: with
@@ -164,7 +164,8 @@ class ArrayDriver:
         self.decimator = Decimator(self.host_factor, self.shape) if self.host_factor > 1 else None
         alloy = wire_prior(self.shape, config.segments.transformation_c)
         self.estimator = make_estimator(config.estimator, params, config.max_hold_s,
-                                        alloy if wire is None else wire.apply(alloy))
+                                        alloy if wire is None else wire.apply(alloy),
+                                        None if wire is None else wire.sigma)
         self.params = params
         self.planner = SegmentPlanner(shape, config.segments)
         self.controller = TemperatureController(shape, config.control)
@@ -534,7 +535,10 @@ class ArrayDriver:
         # Observable segments have their phases tracked; active ones are also driven.
         observable = (fault == 0) & np.isfinite(feedback_c) & np.isfinite(dynamic_c)
         active = observable & axis_ok[:, None]
-        plan = self.planner.update(feedback_c, observable, dt_s)
+        # The estimate's uncertainty belongs to the dynamic estimate alone.
+        sigma_c = self.estimator.sigma_c if cfg.feedback == 'dynamic' else self.shape.full(
+            math.nan)
+        plan = self.planner.update(feedback_c, observable, dt_s, sigma_c)
         setpoint = np.where(np.isnan(self._override_c), plan.setpoint_c, self._override_c)
         setpoint[~observable] = math.nan
         program = self._excitation
@@ -546,19 +550,8 @@ class ArrayDriver:
             self._excitation_step += 1
             if self._excitation_step >= program.steps:
                 self._excitation = None
-        # Heating and cooling are judged on the hottest and coldest of the estimate, eq. 23's
-        # face (hotter than the wire while heating) and the feedback if another; not on the
-        # static estimate in dynamic mode (20-50 degC above the wire in a heating transient).
-        face_c = self.estimator.face_c
-        if cfg.feedback == 'static':
-            # The static estimate needs this cycle's reading; a bridged gap has only the
-            # dynamic one.
-            guard = np.where(np.isfinite(static_c), static_c, dynamic_c)
-            temps: tuple[FloatArray, ...] = (dynamic_c, face_c, guard)
-        elif cfg.feedback == 'reference':
-            temps = (dynamic_c, face_c, feedback_c)
-        else:
-            temps = (dynamic_c, face_c)
+        temps = guard_temperatures(cfg.feedback, dynamic_c, self.estimator.face_c,
+                                   self.estimator.sigma_c, static_c, feedback_c)
         # Heating on a held estimate: no more than the last valid cycle commanded, and only
         # while the gap is at most HELD_HEATING_STEPS readings long (class docstring).
         held = estimate.status == SegmentStatus.HELD
@@ -582,6 +575,7 @@ class ArrayDriver:
             current_a=readings.current_a, duty=duty, applied_duty=readings.duty,
             joule_a2=joule, peltier_w=readings.peltier_w, valid=valid,
             phase=phase, segment_fault=fault, austenite_fraction=self.estimator.fraction.copy(),
+            temperature_sigma_c=self.estimator.sigma_c.copy(),
             goal=self.planner.goal.copy(),
             hot_segments=plan.hot_segments, board_status=board.astype(np.uint8),
             reached=plan.reached, reachable=plan.reachable,

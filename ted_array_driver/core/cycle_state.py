@@ -62,7 +62,8 @@ class CycleState:
     time_s: receive time of the cycle's readings. Per segment: temperature_c (dynamic
     estimate), static_temperature_c, setpoint_c, seebeck_v, current_a, duty (sent), applied
     duty (as the boards report it), joule_a2 (P), peltier_w (Q), valid (reading usable),
-    phase, segment_fault, austenite_fraction (the thermal estimator's; NaN with arx).
+    phase, segment_fault, austenite_fraction and temperature_sigma_c (the thermal
+    estimator's fraction and 1 sigma, degC; NaN with arx).
     Per axis: goal, hot_segments, board_status, reached, reachable. excitation_step: cycles
     of the calibration program played so far, -1 when none runs.
     """
@@ -86,6 +87,7 @@ class CycleState:
     phase: CodeArray
     segment_fault: CodeArray
     austenite_fraction: FloatArray
+    temperature_sigma_c: FloatArray
     goal: CountArray
     hot_segments: CountArray
     board_status: CodeArray

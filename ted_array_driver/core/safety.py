@@ -3,9 +3,9 @@
 Whatever the goal, the feedback mode, the controller or a parameter change asked for, the
 duty that leaves the driver satisfies, per segment:
 
-* no heating (duty > 0) where any of the temperatures the driver acts on (the dynamic
-  estimate, and the feedback in use: static estimate or reference) is at or above
-  ``max_temp_c``, or unknown;
+* no heating (duty > 0) where any of the temperatures the driver acts on is at or above
+  ``max_temp_c``, or unknown: the estimate GUARD_SIGMAS of its uncertainty above itself,
+  eq. 23's face and the feedback in use (:func:`guard_temperatures`);
 * no cooling (duty < 0) where a temperature is at or below ``min_temp_c`` (condensation);
 * zero where the segment is invalid (no valid estimate, channel fault), its board is stale or
   faulted, or outputs are disabled;
@@ -38,6 +38,11 @@ PLAUSIBLE_RANGE_C = (-30.0, 160.0)
 #: would be 39 us). Smaller requests become 0 or this, whichever is nearer.
 MIN_DRIVEN_DUTY = DUTY_PER_RAW * math.ceil(
     MIN_CURRENT_PULSE_S * SAMPLE_RATE_HZ / DUTY_PER_RAW - 1e-9)
+#: The heating limit holds for the estimate plus this many of its sigmas (the cooling one
+#: for the estimate minus them): on the goal run of ``bench_estimators`` the truth while
+#: heating came at most 1.1 degC above the hottest of the estimate and the face, 0.3 with
+#: 2 sigma (``guard_overshoot_c`` in bench/results.json).
+GUARD_SIGMAS = 2.0
 
 
 @dataclass(frozen=True)
@@ -65,6 +70,26 @@ class SafetyLimits:
         for name in ('heat_duty_limit', 'cool_duty_limit'):
             if not 0.0 <= getattr(self, name) <= BOARD_MAX_DUTY:
                 raise ConfigError(f'{name} must be in 0..{BOARD_MAX_DUTY}')
+
+
+def guard_temperatures(feedback: str, estimate_c: FloatArray, face_c: FloatArray,
+                       sigma_c: FloatArray, static_c: FloatArray,
+                       feedback_c: FloatArray) -> tuple[FloatArray, ...]:
+    """Return the temperatures :func:`limit_duty` judges heating and cooling on.
+
+    The estimate GUARD_SIGMAS sigmas above and below itself (sigma NaN, as under ``arx``:
+    the estimate itself), eq. 23's face (hotter than the wire while heating) and the
+    feedback if another: the static estimate where it has this cycle's reading (the
+    estimate in a bridged gap), or the reference. Not the static estimate in dynamic
+    mode: 20-50 degC above the wire in a heating transient.
+    """
+    band = GUARD_SIGMAS * np.nan_to_num(sigma_c, nan=0.0)
+    temps = (estimate_c + band, estimate_c - band, face_c)
+    if feedback == 'static':
+        return (*temps, np.where(np.isfinite(static_c), static_c, estimate_c))
+    if feedback == 'reference':
+        return (*temps, feedback_c)
+    return temps
 
 
 def implausible(temp_c: FloatArray) -> BoolArray:

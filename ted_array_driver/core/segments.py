@@ -69,6 +69,11 @@ class SegmentParams:
     dwell_s: a threshold counts as crossed once the estimate has stayed beyond it this long;
     it covers the estimate's lead over the wire in fast transients (and its latent heat),
     so that a segment declared hot has really transformed.
+    phase_sigma: where the estimate has a 1-sigma uncertainty (the ``thermal`` estimator's)
+    and this is > 0, the sigmas replace the dwell: a threshold counts as crossed once the
+    estimate is beyond it by this many of them, at once. A transient's error moves the
+    threshold instead of a fixed wait. Without a sigma (NaN: ``arx``, or another
+    feedback) the dwell applies.
     """
 
     mf_c: float = 42.0
@@ -80,11 +85,12 @@ class SegmentParams:
     cold_setpoint_c: float = 32.0
     standby_margin_c: float = 5.0
     dwell_s: float = 0.3
+    phase_sigma: float = 2.0
     strategy: Strategy = Strategy.STANDBY
 
     def __post_init__(self) -> None:
         require_range(self, ('mf_c', 'ms_c', 'as_c', 'af_c', 'hot_setpoint_c', 'cold_setpoint_c'))
-        require_range(self, ('margin_c', 'standby_margin_c', 'dwell_s'), 0.0)
+        require_range(self, ('margin_c', 'standby_margin_c', 'dwell_s', 'phase_sigma'), 0.0)
         if not self.mf_c < self.ms_c < self.as_c < self.af_c:
             raise ConfigError('transformation temperatures must satisfy Mf < Ms < As < Af, got '
                               f'{self.mf_c}, {self.ms_c}, {self.as_c}, {self.af_c}')
@@ -190,22 +196,30 @@ class SegmentPlanner:
         self.goal[axis_idx] = counts
         return counts
 
-    def update(self, temp_c: FloatArray, healthy: BoolArray, dt_s: float = 0.0) -> Plan:
+    def update(self, temp_c: FloatArray, healthy: BoolArray, dt_s: float = 0.0,
+               sigma_c: FloatArray | None = None) -> Plan:
         """Advance phases from the estimates and re-plan assignments and setpoints.
 
         temp_c: (axes, segs) temperature feedback, degC (NaN = unknown). healthy: (axes, segs)
         bool, segments that can be controlled (valid estimate, no channel fault, board ok).
-        dt_s: time since the last update, s (for the dwell time).
+        dt_s: time since the last update, s (for the dwell time). sigma_c: (axes, segs) the
+        feedback's 1 sigma, degC, or None (NaN: none; the thresholds then stand alone).
         """
         p = self.params
         known = np.isfinite(temp_c) & healthy
+        band: FloatArray | float
+        if sigma_c is None or not p.phase_sigma:
+            band, dwell = 0.0, np.full(self.shape, p.dwell_s)
+        else:
+            band = p.phase_sigma * np.nan_to_num(sigma_c, nan=0.0)
+            dwell = np.where(np.isfinite(sigma_c), 0.0, p.dwell_s)
         with np.errstate(invalid='ignore'):
-            above = known & (temp_c >= p.hot_threshold_c)
-            below = known & (temp_c <= p.cold_threshold_c)
+            above = known & (temp_c - band >= p.hot_threshold_c)
+            below = known & (temp_c + band <= p.cold_threshold_c)
         self._above_s = np.where(above, self._above_s + dt_s, 0.0)
         self._below_s = np.where(below, self._below_s + dt_s, 0.0)
-        self._state[above & (self._above_s >= p.dwell_s)] = _HOT
-        self._state[below & (self._below_s >= p.dwell_s)] = _COLD
+        self._state[above & (self._above_s >= dwell)] = _HOT
+        self._state[below & (self._below_s >= dwell)] = _COLD
         # A segment we could not observe has an unknown physical state until it crosses a
         # threshold again.
         self._state[~known] = _UNKNOWN

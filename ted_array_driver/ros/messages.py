@@ -41,7 +41,7 @@ def duration_of(seconds: float) -> Duration:
 #: ArrayState's arrays that carry the CycleState array of the same name, as float32 and as
 #: uint8 (goal_hot_segments, from CycleState.goal, is set by name).
 _STATE_FLOAT32 = ('temperature_c', 'static_temperature_c', 'setpoint_c', 'seebeck_v',
-                  'current_a', 'duty', 'austenite_fraction')
+                  'current_a', 'duty', 'austenite_fraction', 'temperature_sigma_c')
 _STATE_UINT8 = ('phase', 'segment_fault', 'hot_segments', 'board_status')
 
 

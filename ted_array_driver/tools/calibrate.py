@@ -25,7 +25,8 @@ What it does:
 3. Builds the :class:`~ted_array_driver.core.identification.Recording`, with the Peltier work
    ``Q = current_a * duty * seebeck_v`` per sample, and runs the identification (eq. 5 with
    the Peltier term, eq. 23, then the thermal estimator's wire: contact time and branch
-   shifts: :func:`ted_array_driver.core.calibration_fit.calibrate_recording`).
+   shifts, and the estimate's uncertainty:
+   :func:`ted_array_driver.core.calibration_fit.calibrate_recording`).
 4. Writes the calibration YAML atomically (:meth:`Calibration.save`) and, with ``--report``,
    the figures and ``summary.txt`` (:mod:`ted_array_driver.tools.report`).
 
@@ -307,6 +308,11 @@ def _fit_lines(calibration: Calibration, fallback: Sequence[str]) -> list[str]:
         if simplified:
             lines.append(f'wire not fitted for {len(simplified)} segments: '
                          f'{listed(simplified, 24)}')
+        if wire.sigma is not None:
+            floor, gain = wire.sigma.floor_c, wire.sigma.rate_gain_s
+            lines.append(f'uncertainty (1 sigma): {floor.min():.2f}..{floor.max():.2f} degC at '
+                         f'rest, plus {gain.min():.3f}..{gain.max():.3f} degC per K/s of the '
+                         "face's recent motion")
     return lines
 
 

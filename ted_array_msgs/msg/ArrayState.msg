@@ -53,6 +53,9 @@ float32[] duty                   # commanded duty, signed -1..1, positive heats 
 uint8[] phase                    # PHASE_* constants
 uint8[] segment_fault            # SEGMENT_FAULT_* bits, 0 = healthy
 float32[] austenite_fraction     # estimated austenite fraction 0..1 (estimator thermal; NaN: arx)
+float32[] temperature_sigma_c    # 1-sigma uncertainty of temperature_c, degC (estimator
+                                 # thermal; NaN: arx): a floor, growing with the recent
+                                 # motion of the TED face (core/estimation/uncertainty.py)
 
 # Per axis:
 uint8[] goal_hot_segments        # requested number of hot segments

@@ -32,6 +32,7 @@ import numpy as np
 from ted_array_driver.core.arrays import FloatArray
 from ted_array_driver.core.calibration_file import Calibration
 from ted_array_driver.core.estimation import simulate
+from ted_array_driver.core.estimation.uncertainty import simulate_uncertainty, uncertainty_prior
 from ted_array_driver.core.estimation.wire import simulate_wire, wire_prior
 from ted_array_driver.core.geometry import ArrayShape
 from ted_array_driver.core.segments import Phase
@@ -83,11 +84,15 @@ def goal_run(name: str, calibration: Calibration, **changes: Any) -> Trace:
 
 @dataclass(frozen=True)
 class Replay:
-    """Both estimators over a run's readings, (n, axes, segments)."""
+    """Both estimators over a run's readings, (n, axes, segments).
+
+    sigma_c: the thermal estimate's 1 sigma (the calibration's uncertainty, else the prior's).
+    """
 
     arx_c: FloatArray
     thermal_c: FloatArray
     fraction: FloatArray
+    sigma_c: FloatArray
 
 
 def replay(trace: Trace, calibration: Calibration, max_hold_s: float = 0.1) -> Replay:
@@ -99,7 +104,11 @@ def replay(trace: Trace, calibration: Calibration, max_hold_s: float = 0.1) -> R
     if calibration.wire is not None:
         wire = calibration.wire.apply(wire)
     temp, fraction = simulate_wire(wire, face, calibration.rate_hz)
-    return Replay(face, temp, fraction)
+    sigma = None if calibration.wire is None else calibration.wire.sigma
+    if sigma is None:
+        sigma = uncertainty_prior(ArrayShape(*calibration.shape))
+    sigma_c, _ = simulate_uncertainty(sigma, face, calibration.rate_hz)
+    return Replay(face, temp, fraction, sigma_c)
 
 
 @dataclass(frozen=True)
@@ -140,6 +149,50 @@ def errors(trace: Trace, estimate_c: FloatArray, fraction: FloatArray | None = N
         contraction_rms=float(np.sqrt(np.mean(contraction_err ** 2))))
 
 
+@dataclass(frozen=True)
+class Coverage:
+    """How often the error lies within 1 and 2 sigma.
+
+    ``transient_*``: within 1 s of a current reversal (the duty changing sign), where the
+    error is largest.
+    """
+
+    within_1sigma: float
+    within_2sigma: float
+    transient_1sigma: float
+    transient_2sigma: float
+
+
+def coverage(trace: Trace, estimate_c: FloatArray, sigma_c: FloatArray) -> Coverage:
+    """Score ``sigma_c`` against the errors of ``estimate_c`` (the samples of :func:`errors`)."""
+    start = _start(trace)
+    truth = trace.truth_c[start:]
+    use = (trace.valid[start:] & np.isfinite(estimate_c[start:]) & (truth >= RANGE_C[0])
+           & (truth <= RANGE_C[1]))
+    z = np.abs(estimate_c[start:] - truth) / sigma_c[start:]
+    sign = np.sign(trace.duty)
+    reversed_ = np.zeros(sign.shape, dtype=bool)
+    reversed_[1:] = (sign[1:] * sign[:-1]) < 0
+    rate = 1.0 / float(np.median(np.diff(trace.time_s)))
+    recent = np.zeros(sign.shape, dtype=bool)
+    for k in range(int(round(rate))):          # within 1 s after a reversal
+        recent[k:] |= reversed_[:sign.shape[0] - k]
+    transient = use & recent[start:]
+    return Coverage(*(float(np.mean(z[m] <= k)) for m in (use, transient) for k in (1.0, 2.0)))
+
+
+def guard_overshoot_c(trace: Trace, result: Replay, sigmas: float) -> float:
+    """Return how far the truth came above what the safety gate judges while heating, degC.
+
+    The gate judges the hottest of eq. 23's face and the estimate plus ``sigmas`` sigmas;
+    the figure is the largest excess of the truth over that.
+    """
+    start = _start(trace)
+    heating = trace.valid[start:] & (trace.duty[start:] > 0.0)
+    guard = np.maximum(result.arx_c, result.thermal_c + sigmas * result.sigma_c)[start:]
+    return float(np.max((trace.truth_c[start:] - guard)[heating & np.isfinite(guard)]))
+
+
 def phase_wrong_calls_per_1000(trace: Trace) -> float:
     """Return the driver's wrong phase calls per 1000 calls over the run.
 
@@ -169,6 +222,10 @@ def main(argv: list[str] | None = None) -> int:
             print(f'{name:10s} {label:8s} rms {result.rms_c:.3f} p99 {result.p99_c:.3f} '
                   f'max {result.max_c:.3f} degC; fraction rms {result.fraction_rms:.3f}, '
                   f'contraction rms {result.contraction_rms:.4f}', flush=True)
+        cover = coverage(trace, run.thermal_c, run.sigma_c)
+        print(f'{name:10s} sigma    within 1 / 2 sigma {cover.within_1sigma:.3f} / '
+              f'{cover.within_2sigma:.3f}, in the second after a reversal '
+              f'{cover.transient_1sigma:.3f} / {cover.transient_2sigma:.3f}', flush=True)
     return 0
 
 

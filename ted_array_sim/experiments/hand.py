@@ -37,8 +37,14 @@ def shipped_params() -> EstimatorParams:
 
 
 def hand_loopback(params: EstimatorParams | None, seed: int, **changes: Any) -> Loopback:
+    """Return the driver on the simulated hand, in one process with the simulator.
+
+    With the shipped calibration (its wire and uncertainty too), or ``params`` with the
+    thermal estimator's priors; ``changes``: driver parameters.
+    """
+    wire = Calibration.load(CALIBRATION_FILE).wire if params is None else None
     loop = Loopback(default_driver_config(**changes),
-                    shipped_params() if params is None else params, seed=seed)
+                    shipped_params() if params is None else params, seed=seed, wire=wire)
     loop.keep_states = False
     return loop
 

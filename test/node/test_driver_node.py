@@ -34,6 +34,12 @@ def test_the_driver_publishes_every_cycle_with_every_board_ok(hand) -> None:
     assert fraction.shape == (96,) and np.all((fraction >= 0.0) & (fraction <= 1.0))
     np.testing.assert_allclose(state.contraction, fraction.reshape(12, 8).mean(axis=1),
                                atol=1e-6)
+    # ... and each estimate's 1 sigma: wide while the start's transient settles (its rate
+    # term decays over 1 s), then near the calibration's floor, a fraction of a degree.
+    sigma = np.asarray(state.temperature_sigma_c)
+    assert sigma.shape == (96,) and np.all(sigma >= 0.01)
+    state = hand.wait_for(lambda s: s.cycle > 300)
+    assert np.all(np.asarray(state.temperature_sigma_c) < 1.0)
 
 
 def test_a_tendon_goal_on_the_topic_is_taken_up(hand) -> None:

@@ -14,6 +14,7 @@ from numpy.testing import assert_allclose, assert_array_equal
 import ted_array_driver
 from ted_array_driver.core.calibration_file import (
     FORMAT,
+    FORMAT_UNCERTAINTY,
     FORMAT_WIRE,
     Calibration,
     CalibrationQuality,
@@ -22,6 +23,7 @@ from ted_array_driver.core.calibration_file import (
 )
 from ted_array_driver.core.errors import CalibrationError
 from ted_array_driver.core.estimation import discretise, seed_params
+from ted_array_driver.core.estimation.uncertainty import UncertaintyParams
 from ted_array_driver.core.geometry import DEFAULT_SHAPE, ArrayShape
 from ted_array_driver.core.identification import (
     DynamicFit,
@@ -330,7 +332,7 @@ def test_a_calibration_from_identification_names_unfitted_segments(tmp_path) -> 
     assert_same(Calibration.load(path), calibration)
 
 
-def with_wire(calibration: Calibration) -> Calibration:
+def with_wire(calibration: Calibration, sigma: bool = False) -> Calibration:
     rng = np.random.default_rng(3)
     method = np.full(SHAPE, WireFitMethod.FITTED, dtype=np.uint8)
     method[1, 1] = WireFitMethod.PRIOR
@@ -339,7 +341,9 @@ def with_wire(calibration: Calibration) -> Calibration:
     rms[1, 1] = math.nan
     return calibration.with_wire(WireCalibration(
         rng.uniform(0.02, 0.03, SHAPE), rng.uniform(-2, 2, SHAPE), rng.uniform(-2, 2, SHAPE),
-        method, rms, rms + 0.01))
+        method, rms, rms + 0.01, UncertaintyParams(rng.uniform(0.1, 0.3, SHAPE),
+                                                   rng.uniform(0.0, 0.05, SHAPE))
+        if sigma else None))
 
 
 def test_a_wire_section_round_trips_as_format_2_and_format_1_stays_without(tmp_path) -> None:
@@ -367,7 +371,7 @@ def test_a_wire_section_round_trips_as_format_2_and_format_1_stays_without(tmp_p
 
 @pytest.mark.parametrize(('edit', 'message'), [
     (lambda d: d.update(format=FORMAT), 'wire section needs format'),
-    (lambda d: d.pop('wire'), 'that format needs one'),
+    (lambda d: d.pop('wire'), 'those formats need one'),
     (lambda d: d['wire']['contact_time_s'][0].__setitem__(0, 0.0), 'contact_time_s'),
     (lambda d: d['wire']['contact_time_s'][0].__setitem__(0, '.nan'), 'not a number'),
     (lambda d: d['wire']['method'][0].__setitem__(0, 'guessed'), 'wire.method'),
@@ -377,6 +381,40 @@ def test_a_wire_section_round_trips_as_format_2_and_format_1_stays_without(tmp_p
 def test_a_corrupt_wire_section_is_refused(tmp_path, edit, message) -> None:
     path = tmp_path / 'wire.yaml'
     with_wire(fitted_calibration()).save(path)
+    document = yaml.safe_load(path.read_text())
+    edit(document)
+    path.write_text(yaml.safe_dump(document))
+    with pytest.raises(CalibrationError, match=message):
+        Calibration.load(path)
+
+
+def test_the_uncertainty_round_trips_as_format_3_and_format_2_gives_the_prior(tmp_path) -> None:
+    path = tmp_path / 'sigma.yaml'
+    calibration = with_wire(fitted_calibration(), sigma=True)
+    calibration.save(path)
+    document = yaml.safe_load(path.read_text())
+    assert document['format'] == FORMAT_UNCERTAINTY
+    assert list(document['wire'])[-2:] == ['sigma_floor_c', 'sigma_rate_gain_s']
+    loaded = Calibration.load(path)
+    assert loaded.wire is not None and loaded.wire.sigma is not None
+    assert calibration.wire is not None and calibration.wire.sigma is not None
+    assert_array_equal(loaded.wire.sigma.floor_c, calibration.wire.sigma.floor_c)
+    assert_array_equal(loaded.wire.sigma.rate_gain_s, calibration.wire.sigma.rate_gain_s)
+    with_wire(fitted_calibration()).save(path)
+    wire = Calibration.load(path).wire
+    assert wire is not None and wire.sigma is None     # format 2: the thermal prior's sigma
+
+
+@pytest.mark.parametrize(('edit', 'message'), [
+    (lambda d: d.update(format=FORMAT_WIRE), 'unknown: sigma_floor_c, sigma_rate_gain_s'),
+    (lambda d: d['wire'].pop('sigma_rate_gain_s'), 'missing: sigma_rate_gain_s'),
+    (lambda d: d['wire']['sigma_floor_c'][0].__setitem__(0, 0.0), 'floor_c must lie'),
+    (lambda d: d['wire']['sigma_rate_gain_s'][2].__setitem__(1, -0.1), 'rate_gain_s must lie'),
+    (lambda d: d['wire']['sigma_floor_c'][0].__setitem__(0, '.nan'), 'not a number'),
+])
+def test_a_corrupt_uncertainty_is_refused(tmp_path, edit, message) -> None:
+    path = tmp_path / 'sigma.yaml'
+    with_wire(fitted_calibration(), sigma=True).save(path)
     document = yaml.safe_load(path.read_text())
     edit(document)
     path.write_text(yaml.safe_dump(document))

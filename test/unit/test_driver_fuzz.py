@@ -19,6 +19,7 @@ from support import REPO
 
 from ted_array_driver.core.calibration_file import Calibration
 from ted_array_driver.core.errors import ConfigError
+from ted_array_driver.core.safety import GUARD_SIGMAS
 from ted_array_sim.loopback import Loopback, default_driver_config
 
 PARAMS = Calibration.load(REPO / 'config' / 'calibration' / 'sim_seed1.yaml').params
@@ -118,9 +119,11 @@ def test_a_segment_driven_into_the_limit_gets_no_heating_there(estimator: str) -
     hottest: list[float] = []
 
     def check(lp: Loopback, state) -> None:
-        # The hotter of the estimate and eq. 23's face (the same for arx): the thermal
-        # estimator's wire lags its face while heating, and the face stops the heating.
-        guard = np.fmax(state.temperature_c[4], lp.driver.estimator.face_c[4])
+        # What the gate judges: the hotter of the estimate plus its sigmas (none for arx)
+        # and eq. 23's face (the estimate for arx): the thermal estimator's wire lags its
+        # face while heating, and the face, or the sigmas, stop the heating.
+        band = GUARD_SIGMAS * np.nan_to_num(state.temperature_sigma_c[4], nan=0.0)
+        guard = np.fmax(state.temperature_c[4] + band, lp.driver.estimator.face_c[4])
         hottest.append(float(np.nanmax(guard)))
         hot = guard >= LIMIT_C
         at_limit.append(int(np.count_nonzero(hot)))

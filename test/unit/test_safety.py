@@ -10,7 +10,13 @@ from hypothesis.extra import numpy as hnp
 
 from ted_array_driver.core.errors import ConfigError
 from ted_array_driver.core.protocol import BOARD_MAX_DUTY, MIN_CURRENT_PULSE_S
-from ted_array_driver.core.safety import MIN_DRIVEN_DUTY, SafetyLimits, implausible, limit_duty
+from ted_array_driver.core.safety import (
+    MIN_DRIVEN_DUTY,
+    SafetyLimits,
+    guard_temperatures,
+    implausible,
+    limit_duty,
+)
 
 SHAPE = (3, 4)
 LIMITS = SafetyLimits(max_temp_c=110.0, heat_duty_limit=0.7, cool_duty_limit=0.6)
@@ -54,6 +60,28 @@ def test_the_hottest_of_the_estimates_decides() -> None:
     stat[2, 3] = 111.0
     out, _ = limit_duty(np.full(SHAPE, 0.3), (dyn, stat), ONES, AXES_OK, True, LIMITS)
     assert out[2, 3] == 0.0 and out[0, 0] == 0.3
+
+
+def test_the_estimate_s_uncertainty_widens_the_limits_and_nan_sigma_does_not_block() -> None:
+    estimate, face = np.full(SHAPE, 108.0), np.full(SHAPE, 100.0)
+    sigma = np.full(SHAPE, 0.5)
+    sigma[1, 1] = 1.5                          # 108 + 2 x 1.5 = 111: no more heating
+    none = np.full(SHAPE, np.nan)
+    temps = guard_temperatures('dynamic', estimate, face, sigma, none, estimate)
+    out, refused = limit_duty(np.full(SHAPE, 0.3), temps, ONES, AXES_OK, True, LIMITS)
+    assert refused[1, 1] and out[1, 1] == 0.0 and out[0, 0] == 0.3
+    # The cooling limit with the estimate minus 2 sigma: 6 - 2 x 0.6 < 5 degC.
+    cold = np.full(SHAPE, 6.0)
+    temps = guard_temperatures('dynamic', cold, cold, np.full(SHAPE, 0.6), none, cold)
+    out, _ = limit_duty(np.full(SHAPE, -0.3), temps, ONES, AXES_OK, True, LIMITS)
+    assert np.all(out == 0.0)
+    # Without an uncertainty (arx) the estimate alone; the static guard where it is known.
+    static = np.full(SHAPE, 100.0)
+    static[0, 1] = np.nan
+    temps = guard_temperatures('static', estimate, face, none, static, static)
+    out, _ = limit_duty(np.full(SHAPE, 0.3), temps, ONES, AXES_OK, True, LIMITS)
+    assert np.all(out == 0.3)
+    assert len(guard_temperatures('reference', estimate, face, none, static, face)) == 4
 
 
 def test_a_stale_axis_and_an_unusable_segment_get_zero() -> None:

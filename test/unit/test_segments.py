@@ -92,6 +92,29 @@ def test_a_threshold_counts_as_crossed_only_after_the_dwell_time() -> None:
     assert plan.phase[0, 0] == Phase.HEATING
 
 
+def test_a_phase_changes_once_the_estimate_is_past_its_threshold_by_k_sigma() -> None:
+    # The sigmas replace the dwell where there is a sigma.
+    pl = SegmentPlanner(SHAPE, SegmentParams(dwell_s=0.3, phase_sigma=2.0))
+    pl.set_goals([0], [8])
+    temp = np.full(SHAPE, P.hot_threshold_c + 1.0)
+    sigma = np.full(SHAPE, 0.6)                # 1.0 past, 2 sigma = 1.2: not yet
+    sigma[0, 3] = 0.4                          # 2 sigma = 0.8: hot
+    plan = pl.update(temp, ALL, 0.02, sigma)
+    assert plan.phase[0, 3] == Phase.HOT and plan.phase[0, 0] == Phase.HEATING
+    nan_sigma = np.full(SHAPE, np.nan)         # no uncertainty (arx): the threshold and dwell
+    phases = [pl.update(temp, ALL, 0.1, nan_sigma).phase[0, 0] for _ in range(4)]
+    assert phases == [Phase.HEATING, Phase.HEATING, Phase.HOT, Phase.HOT]
+    pl.set_goals([0], [0])
+    temp = np.full(SHAPE, P.cold_threshold_c - 1.0)
+    assert pl.update(temp, ALL, 0.02, sigma).phase[0, 0] == Phase.COOLING
+    assert pl.update(temp, ALL, 0.02, sigma / 2).phase[0, 0] == Phase.COLD
+    # phase_sigma 0 ignores sigma.
+    plain = SegmentPlanner(SHAPE, SegmentParams(dwell_s=0.0, phase_sigma=0.0))
+    plain.set_goals([0], [8])
+    hot = np.full(SHAPE, P.hot_threshold_c + 0.1)
+    assert plain.update(hot, ALL, 0.02, np.full(SHAPE, 5.0)).phase[0, 0] == Phase.HOT
+
+
 def test_standby_strategy_holds_idle_segments_inside_the_hysteresis_loop() -> None:
     pl = planner()
     temp = np.full(SHAPE, 30.0)
@@ -152,7 +175,7 @@ def test_the_assignment_never_exceeds_the_goal_or_uses_a_faulted_segment(
 @pytest.mark.parametrize('kwargs', [
     dict(mf_c=60.0), dict(hot_setpoint_c=80.0), dict(cold_setpoint_c=40.0),
     dict(cold_setpoint_c=95.0), dict(standby_margin_c=9.0), dict(margin_c=float('nan')),
-    dict(dwell_s=-0.1)])
+    dict(dwell_s=-0.1), dict(phase_sigma=-1.0)])
 def test_inconsistent_segment_parameters_are_rejected_with_a_reason(kwargs) -> None:
     with pytest.raises(ConfigError):
         SegmentParams(**kwargs)

@@ -14,6 +14,7 @@ One module per idea:
 - :mod:`.decimation`: 200 Hz board samples to estimation-rate window means.
 - :mod:`.wire`: the wire behind the TED face: contact lag, latent heat, hysteresis.
 - :mod:`.thermal`: the ``thermal`` estimator, eq. 23 for the face then the wire stage.
+- :mod:`.uncertainty`: the estimate's 1 sigma per segment, a variance model.
 
 The names below are the package's interface; import them from here.
 """

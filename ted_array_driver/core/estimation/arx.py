@@ -182,6 +182,11 @@ class DynamicEstimator:
         """NaN everywhere: eq. 23 has no wire state (the thermal estimator has a fraction)."""
         return self._no_fraction
 
+    @property
+    def sigma_c(self) -> FloatArray:
+        """NaN everywhere: no uncertainty is modelled for eq. 23 alone (the thermal one's)."""
+        return self._no_fraction
+
     def state(self) -> EstimatorState:
         """Return a copy of the state, for inspection or :meth:`set_state`."""
         latest = self._rows[self._latest]

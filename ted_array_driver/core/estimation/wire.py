@@ -67,7 +67,13 @@ def prior_contact_time_s() -> float:
     return mass_kg * NITI_SPECIFIC_HEAT_J_PER_KG_K / CONTACT_CONDUCTANCE_W_PER_K
 
 
-def _grid(name: str, value: npt.ArrayLike, shape: tuple[int, int] | None) -> FloatArray:
+def parameter_grid(name: str, value: npt.ArrayLike,
+                   shape: tuple[int, int] | None) -> FloatArray:
+    """Return ``value`` as a read-only finite float grid of ``shape`` (any 2-D one if None).
+
+    A scalar is taken for every segment of ``shape``. Raises CalibrationError naming
+    ``name``: not numeric, a wrong shape, NaN or infinite values.
+    """
     try:
         array = np.array(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
@@ -111,13 +117,13 @@ class WireParams:
     af_c: FloatArray = field(default_factory=lambda: np.array(FLEXINOL_70C_TRANSFORMATION_C[3]))
 
     def __post_init__(self) -> None:
-        tau = _grid('contact_time_s', self.contact_time_s, None)
+        tau = parameter_grid('contact_time_s', self.contact_time_s, None)
         shape = (int(tau.shape[0]), int(tau.shape[1]))
         if np.any(tau <= 0.0):
             raise CalibrationError('contact_time_s must be > 0 everywhere')
         object.__setattr__(self, 'contact_time_s', tau)
         for name in ('latent_temp_k', 'mf_c', 'ms_c', 'as_c', 'af_c'):
-            object.__setattr__(self, name, _grid(name, getattr(self, name), shape))
+            object.__setattr__(self, name, parameter_grid(name, getattr(self, name), shape))
         if np.any(self.latent_temp_k < 0.0):
             raise CalibrationError('latent_temp_k must be >= 0 everywhere')
         mf, ms, as_, af = self.mf_c, self.ms_c, self.as_c, self.af_c
@@ -186,6 +192,7 @@ class WireStage:
         shape = params.shape
         self._set_coefficients(params)
         self._all_known = False
+        self._ones = np.ones(shape[0] * shape[1])  # finite test: a dot product (np.sum: 5 us)
         self._buffers = tuple(np.empty(shape) for _ in range(3))
         self._temp = np.full(shape, math.nan)
         self._fraction = np.zeros(shape)
@@ -233,7 +240,7 @@ class WireStage:
 
     def step(self, face_c: FloatArray) -> WireOutput:
         """Advance one estimation step with the face estimate ``face_c`` (NaN: unknown)."""
-        if self._all_known and math.isfinite(float(np.sum(face_c))):
+        if self._all_known and math.isfinite(face_c.reshape(-1).dot(self._ones)):
             self._fast_step(face_c)
         else:
             self._masked_step(face_c)
@@ -292,13 +299,22 @@ class WireStage:
         self._all_known = bool(finite.all())
 
 
+def face_sequence(face_c: npt.ArrayLike, shape: tuple[int, int]) -> FloatArray:
+    """Return ``face_c`` as a float sequence (n, axes, segments) of the array ``shape``.
+
+    Raises ValueError on another shape.
+    """
+    face = np.asarray(face_c, dtype=np.float64)
+    if face.ndim != 3 or face.shape[1:] != shape:
+        raise ValueError(f'face_c must have shape (n, {shape[0]}, {shape[1]}), got '
+                         f'{face.shape}')
+    return face
+
+
 def simulate_wire(params: WireParams, face_c: npt.ArrayLike,
                   rate_hz: float) -> tuple[FloatArray, FloatArray]:
     """Run the stage over a face sequence (n, axes, segments); return (temp_c, fraction)."""
-    face = np.asarray(face_c, dtype=np.float64)
-    if face.ndim != 3 or face.shape[1:] != params.shape:
-        raise ValueError(f'face_c must have shape (n, {params.shape[0]}, {params.shape[1]}), '
-                         f'got {face.shape}')
+    face = face_sequence(face_c, params.shape)
     stage = WireStage(params, rate_hz)
     temp = np.empty_like(face)
     fraction = np.empty_like(face)
