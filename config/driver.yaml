@@ -36,7 +36,7 @@
     hot_setpoint_c: 90.0        # target while heating
     cold_setpoint_c: 32.0       # target while cooling
     standby_margin_c: 5.0       # idle hot at Ms + margin, idle cold at As - margin
-    phase_dwell_s: 0.3          # beyond a threshold this long before a segment counts as hot/cold
+    phase_dwell_s: 0.3          # beyond a threshold this long before hot/cold (an estimate without a sigma)
     phase_sigma: 2.0            # where the estimate has a sigma: beyond it by this many, no dwell
     # ROS interface
     start_enabled: true         # outputs enabled on activation (else wait for the enable service)

@@ -46,7 +46,7 @@ Files without it give the ``thermal`` estimator the prior (core/estimation/wire.
 Format ``ted_array_calibration/3`` is ``/2`` whose wire section also holds the estimate's
 uncertainty (core/estimation/uncertainty.py; a ``/2`` file gives its prior)::
 
-      sigma_floor_c:     [[...]] # 1 sigma at rest, degC, in [0.01, 20]
+      sigma_floor_c:     [[...]] # 1 sigma at rest, degC, in [0.01, 2]
       sigma_rate_gain_s: [[...]] # its growth per K/s of the face's recent motion, s, [0, 1]
 
 Q = i * duty * V_S, the Peltier work's input (see :mod:`ted_array_driver.core.estimation`), came
@@ -468,11 +468,11 @@ class Calibration:
             arrays = {key: _grid(f'wire.{key}', w[key], shape) for key in _WIRE_FLOATS}
             sigma = None
             if with_sigma:
+                grids = [_grid(f'wire.{key}', w[key], shape) for key in _SIGMA_KEYS]
                 try:
-                    sigma = UncertaintyParams(*(_grid(f'wire.{key}', w[key], shape)
-                                                for key in _SIGMA_KEYS))
+                    sigma = UncertaintyParams(*grids)
                 except CalibrationError as exc:
-                    raise CalibrationError(f'wire: {exc}') from exc
+                    raise CalibrationError(f'wire.sigma_{exc}') from exc
             wire = WireCalibration(
                 method=_code_grid('wire.method', w['method'], _WIRE_METHOD_NAMES, shape),
                 sigma=sigma, **arrays)

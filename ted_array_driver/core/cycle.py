@@ -535,9 +535,11 @@ class ArrayDriver:
         # Observable segments have their phases tracked; active ones are also driven.
         observable = (fault == 0) & np.isfinite(feedback_c) & np.isfinite(dynamic_c)
         active = observable & axis_ok[:, None]
-        # The estimate's uncertainty belongs to the dynamic estimate alone.
-        sigma_c = self.estimator.sigma_c if cfg.feedback == 'dynamic' else self.shape.full(
-            math.nan)
+        # The estimate's uncertainty belongs to the dynamic estimate alone, and to a fresh
+        # reading: a held estimate (no reading) has its phase changed after the dwell.
+        fresh = estimate.status == SegmentStatus.OK
+        sigma_c = np.where(fresh, self.estimator.sigma_c, math.nan) if (
+            cfg.feedback == 'dynamic') else None
         plan = self.planner.update(feedback_c, observable, dt_s, sigma_c)
         setpoint = np.where(np.isnan(self._override_c), plan.setpoint_c, self._override_c)
         setpoint[~observable] = math.nan

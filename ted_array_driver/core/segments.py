@@ -72,8 +72,8 @@ class SegmentParams:
     phase_sigma: where the estimate has a 1-sigma uncertainty (the ``thermal`` estimator's)
     and this is > 0, the sigmas replace the dwell: a threshold counts as crossed once the
     estimate is beyond it by this many of them, at once. A transient's error moves the
-    threshold instead of a fixed wait. Without a sigma (NaN: ``arx``, or another
-    feedback) the dwell applies.
+    threshold instead of a fixed wait. Without a sigma (NaN: ``arx``, another
+    feedback, or an estimate held through missing readings) the dwell applies.
     """
 
     mf_c: float = 42.0
@@ -203,13 +203,14 @@ class SegmentPlanner:
         temp_c: (axes, segs) temperature feedback, degC (NaN = unknown). healthy: (axes, segs)
         bool, segments that can be controlled (valid estimate, no channel fault, board ok).
         dt_s: time since the last update, s (for the dwell time). sigma_c: (axes, segs) the
-        feedback's 1 sigma, degC, or None (NaN: none; the thresholds then stand alone).
+        feedback's 1 sigma, degC, or None (NaN: none; the dwell then applies there).
         """
         p = self.params
         known = np.isfinite(temp_c) & healthy
         band: FloatArray | float
+        dwell: FloatArray | float
         if sigma_c is None or not p.phase_sigma:
-            band, dwell = 0.0, np.full(self.shape, p.dwell_s)
+            band, dwell = 0.0, p.dwell_s
         else:
             band = p.phase_sigma * np.nan_to_num(sigma_c, nan=0.0)
             dwell = np.where(np.isfinite(sigma_c), 0.0, p.dwell_s)

@@ -108,6 +108,17 @@ def test_a_phase_changes_once_the_estimate_is_past_its_threshold_by_k_sigma() ->
     temp = np.full(SHAPE, P.cold_threshold_c - 1.0)
     assert pl.update(temp, ALL, 0.02, sigma).phase[0, 0] == Phase.COOLING
     assert pl.update(temp, ALL, 0.02, sigma / 2).phase[0, 0] == Phase.COLD
+    # Sigma per segment: where it is NaN (a held estimate) the dwell applies there alone.
+    mixed = SegmentPlanner(SHAPE, SegmentParams(dwell_s=0.3, phase_sigma=2.0))
+    mixed.set_goals([0], [8])
+    some = np.full(SHAPE, 0.1)
+    some[0, 5] = np.nan
+    hot = np.full(SHAPE, P.hot_threshold_c + 1.0)
+    plan = mixed.update(hot, ALL, 0.1, some)
+    assert plan.phase[0, 0] == Phase.HOT and plan.phase[0, 5] == Phase.HEATING
+    for _ in range(2):
+        plan = mixed.update(hot, ALL, 0.1, some)
+    assert plan.phase[0, 5] == Phase.HOT
     # phase_sigma 0 ignores sigma.
     plain = SegmentPlanner(SHAPE, SegmentParams(dwell_s=0.0, phase_sigma=0.0))
     plain.set_goals([0], [8])

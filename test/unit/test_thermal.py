@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -13,6 +14,11 @@ from ted_array_driver.core.cycle_state import CycleState
 from ted_array_driver.core.errors import ConfigError
 from ted_array_driver.core.estimation import DynamicEstimator, seed_params
 from ted_array_driver.core.estimation.thermal import ThermalEstimator, make_estimator
+from ted_array_driver.core.estimation.uncertainty import (
+    PRIOR_FLOOR_C,
+    PRIOR_RATE_GAIN_S,
+    UncertaintyParams,
+)
 from ted_array_driver.core.estimation.wire import wire_prior
 from ted_array_driver.core.geometry import ArrayShape
 from ted_array_sim.experiments.hand import SIM_SEED, shipped_params
@@ -64,6 +70,22 @@ def test_the_driver_gives_the_wire_the_alloy_and_the_calibration() -> None:
     np.testing.assert_array_equal(p.contact_time_s, shape.full(0.05))
     assert np.all(p.as_c == 67.5) and np.all(p.af_c == 77.5)
     assert np.all(p.mf_c == 39.0) and np.all(p.ms_c == 49.0)
+    # The calibration's uncertainty reaches the estimator; without one, the prior's.
+    assert driver.estimator.uncertainty.params is uncertainty_prior_default(driver)
+    floor = np.linspace(0.1, 0.5, 96).reshape(shape.shape)
+    sigma = UncertaintyParams(floor, shape.full(0.02))
+    driver = ArrayDriver(config, shipped_params(), 0.0, dataclasses.replace(wire, sigma=sigma))
+    assert isinstance(driver.estimator, ThermalEstimator)
+    assert driver.estimator.uncertainty.params is sigma
+
+
+def uncertainty_prior_default(driver: ArrayDriver) -> UncertaintyParams:
+    """The estimator's uncertainty parameters, checked to be the prior's values."""
+    assert isinstance(driver.estimator, ThermalEstimator)
+    params = driver.estimator.uncertainty.params
+    np.testing.assert_array_equal(params.floor_c, PRIOR_FLOOR_C)
+    np.testing.assert_array_equal(params.rate_gain_s, PRIOR_RATE_GAIN_S)
+    return params
 
 
 def _worst_error(estimator: str) -> tuple[float, float]:

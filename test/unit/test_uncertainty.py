@@ -57,9 +57,16 @@ def test_an_unknown_face_gives_no_sigma_and_keeps_the_rate() -> None:
     sigma = model.step(gap)
     assert math.isnan(sigma[1, 2]) and np.isfinite(sigma[0]).all()
     assert model.rate_c_per_s[1, 2] == rate[1, 2]
-    # The face returns: the step across the gap is not a rate (it resumes from there).
-    back = model.step(SHAPE.full(80.0))
-    assert np.isfinite(back).all()
+    # The face returns 30 K away (restarted): that jump is no motion; the rate resumes
+    # from the next step.
+    back = SHAPE.full(80.0)
+    back[1, 2] = 110.0
+    sigma = model.step(back)
+    assert np.isfinite(sigma).all() and model.rate_c_per_s[1, 2] == rate[1, 2]
+    back[1, 2] = 110.2                          # 10 K/s
+    model.step(back)
+    decay = math.exp(-1.0 / (RATE_HZ * RATE_TIME_CONSTANT_S))
+    assert model.rate_c_per_s[1, 2] == pytest.approx(decay * rate[1, 2] + (1 - decay) * 10.0)
     model.reset()
     assert np.isnan(model.sigma_c).all() and np.all(model.rate_c_per_s == 0.0)
     with pytest.raises(ValueError, match='rate_hz'):

@@ -15,10 +15,14 @@ fitted per segment from the calibration's residuals against its reference
 (heteroscedastic, Gaussian likelihood), not from a filter's own covariance: the wire is
 not observed, so a Kalman filter's covariance would only restate its assumed noises.
 
-On the goal-cycling run of ``bench_estimators`` this sigma covers 72% of the errors at 1
-sigma and 95% at 2 sigma, in the transients as well as at rest. The segment logic uses it
-(:mod:`ted_array_driver.core.segments`): a phase changes once the estimate is past its
-threshold by ``phase_sigma`` sigmas.
+Fitted in-sample (the calibration's own residuals), on the goal-cycling runs of
+``bench_estimators`` (other trajectories, three plants) it covers 65-66% of the errors at
+1 sigma and 90-93% at 2 (a Gaussian: 68% and 95%); in the second after a current reversal
+60-68% and 98.5-99.3%. It is widest where it should be and narrow at rest above 90 degC,
+which the excitation barely holds (78% at 2 sigma there). So 2 sigma reads as about 90%.
+The safety gate (:mod:`ted_array_driver.core.safety`) and the segment logic
+(:mod:`ted_array_driver.core.segments`: a phase changes once the estimate is past its
+threshold by ``phase_sigma`` sigmas) use it.
 
 Arrays have the array shape ``(axes, segments_per_axis)``; sequences put time first.
 """
@@ -39,14 +43,16 @@ from ted_array_driver.core.geometry import DEFAULT_SHAPE, ArrayShape
 #: The low-pass of the face's rate of change, s: the error of a transient outlasts it by
 #: about this long (the wire settling on its contact, eq. 23's slow mode).
 RATE_TIME_CONSTANT_S = 1.0
-#: The prior, for a calibration without an uncertainty section: about twice what the
-#: sim's default hand gives (floor 0.12 degC, 0.04 s), so that an uncalibrated sigma errs
+#: The prior, for a calibration without an uncertainty section: about three times what the
+#: sim's default hand gives (medians 0.10 degC, 0.031 s), so that an uncalibrated sigma errs
 #: wide.
 PRIOR_FLOOR_C = 0.3
 PRIOR_RATE_GAIN_S = 0.08
-#: Bounds of a fitted or loaded value.
+#: Bounds of a fitted or loaded value. A floor above 2 degC is a calibration gone wrong:
+#: with ``phase_sigma`` 2 it would move the hot threshold by 4 degC, past what the default
+#: setpoints leave, and a segment would never be called hot.
 MIN_FLOOR_C = 0.01
-MAX_FLOOR_C = 20.0
+MAX_FLOOR_C = 2.0
 MAX_RATE_GAIN_S = 1.0
 
 
@@ -91,7 +97,8 @@ class Uncertainty:
 
     ``sigma_c`` (degC) is a read-only view overwritten by each step, NaN where the face is
     unknown; ``rate_c_per_s`` is r of the module docstring. A segment's rate is kept through
-    a gap and resumes with the first two finite faces after it.
+    a gap and resumes with the first two finite faces after it (a face restarted after the
+    gap is no motion).
     """
 
     def __init__(self, params: UncertaintyParams, rate_hz: float) -> None:
@@ -142,7 +149,7 @@ class Uncertainty:
             moving = np.isfinite(change)
             np.multiply(self._steps, self._decay, out=self._steps, where=moving)
             np.add(self._steps, change, out=self._steps, where=moving)
-            np.copyto(self._last, face_c, where=np.isfinite(face_c))
+            np.copyto(self._last, face_c)
             np.hypot(self.params.floor_c, self._gain * self._steps, out=self._sigma)
             np.copyto(self._sigma, math.nan, where=np.isnan(face_c))
         sigma: FloatArray = self.sigma_c

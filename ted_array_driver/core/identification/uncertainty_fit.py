@@ -12,7 +12,7 @@ A segment with fewer than MIN_SAMPLES usable samples keeps the prior
 (:attr:`UncertaintyFitMethod.PRIOR`); a fitted rate gain below 0 is held at 0 (the error
 does not grow with the motion); values are clipped into the model's bounds. On data drawn
 from the model itself the fit recovers both parameters within 2%
-(test/unit/test_uncertainty_fit.py).
+(test/unit/test_uncertainty.py).
 """
 
 from __future__ import annotations
@@ -69,8 +69,13 @@ def fit_uncertainty(estimate_c: FloatArray, face_c: FloatArray, reference_c: Flo
     """Fit the variance model per segment; sequences (n, axes, segments).
 
     ``estimate_c`` is the estimate whose error is modelled, ``face_c`` the face estimate
-    that drives the rate term (eq. 23's output), ``usable`` the samples to fit on.
+    that drives the rate term (eq. 23's output), ``usable`` the samples to fit on; every
+    sequence of the shape ``(n, *prior.shape)``.
     """
+    shapes = {np.shape(a) for a in (estimate_c, face_c, reference_c, usable)}
+    if len(shapes) != 1 or np.shape(face_c)[1:] != prior.shape:
+        raise ValueError(f'the sequences must share one shape (n, {prior.shape[0]}, '
+                         f'{prior.shape[1]}), got {sorted(shapes)}')
     _, rate = simulate_uncertainty(prior, face_c, rate_hz)
     with np.errstate(invalid='ignore'):
         error2 = np.square(estimate_c - reference_c)
@@ -95,7 +100,11 @@ def fit_uncertainty(estimate_c: FloatArray, face_c: FloatArray, reference_c: Flo
         b = np.where(flat, 0.0, b)
         floor2 = np.clip(np.nan_to_num(a, nan=MIN_FLOOR_C ** 2), MIN_FLOOR_C ** 2,
                          MAX_FLOOR_C ** 2)
-        gain2 = np.clip(b, 0.0, MAX_RATE_GAIN_S ** 2)
+        # A floor held at a bound: the gain's best with it (the other normal equation).
+        with np.errstate(invalid='ignore', divide='ignore'):
+            bound = (floor2 != a) & ~flat
+            b = np.where(bound, (t1 - floor2 * s1) / s2, b)
+        gain2 = np.clip(np.nan_to_num(b, nan=0.0), 0.0, MAX_RATE_GAIN_S ** 2)
     fitted = count >= MIN_SAMPLES
     params = UncertaintyParams(np.where(fitted, np.sqrt(floor2), prior.floor_c),
                                np.where(fitted, np.sqrt(gain2), prior.rate_gain_s))
