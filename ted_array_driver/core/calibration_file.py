@@ -44,10 +44,13 @@ The ``thermal`` estimator's wire stage adds a section, and with it the format be
 
 Files without it give the ``thermal`` estimator the prior (core/estimation/wire.py).
 Format ``ted_array_calibration/3`` is ``/2`` whose wire section also holds the estimate's
-uncertainty (core/estimation/uncertainty.py; a ``/2`` file gives its prior)::
+uncertainty (core/estimation/uncertainty.py; a ``/2`` file gives its prior) and the share
+of the Peltier work that the wire was fitted with (core/estimation/thermal.py; a ``/2``
+file was fitted without, and runs with 0)::
 
       sigma_floor_c:     [[...]] # 1 sigma at rest, degC, in [0.01, 2]
       sigma_rate_gain_s: [[...]] # its growth per K/s of the face's recent motion, s, [0, 1]
+      fast_peltier_share: 0.15   # the share of e_ss Q that reaches the face at once, [0, 1]
 
 Q = i * duty * V_S, the Peltier work's input (see :mod:`ted_array_driver.core.estimation`), came
 after the first files: files without ``e_ss_c_per_w`` (and ``peltier_term``) still load, as
@@ -80,6 +83,7 @@ from ted_array_driver import __version__
 from ted_array_driver.core.atomic_write import atomic_write_text
 from ted_array_driver.core.errors import CalibrationError
 from ted_array_driver.core.estimation import SEED_ESTIMATION_RATE_HZ, EstimatorParams, seed_params
+from ted_array_driver.core.estimation.thermal import FAST_PELTIER_SHARE
 from ted_array_driver.core.estimation.uncertainty import UncertaintyParams
 from ted_array_driver.core.estimation.wire import WireParams
 from ted_array_driver.core.geometry import DEFAULT_SHAPE, ArrayShape
@@ -111,6 +115,7 @@ _WIRE_FLOATS = ('contact_time_s', 'heating_shift_c', 'cooling_shift_c', 'rms_c',
 _WIRE_KEYS = ('contact_time_s', 'heating_shift_c', 'cooling_shift_c', 'method', 'rms_c',
               'prior_rms_c')
 _SIGMA_KEYS = ('sigma_floor_c', 'sigma_rate_gain_s')
+_FORMAT_3_KEYS = (*_SIGMA_KEYS, 'fast_peltier_share')
 _WIRE_METHOD_NAMES = {method: method.name.lower() for method in WireFitMethod}
 _METHOD_NAMES = {method: method.name.lower() for method in FitMethod}
 _PELTIER_NAMES = {term: term.name.lower() for term in PeltierTerm}
@@ -221,6 +226,8 @@ class WireCalibration:
         rms_c, prior_rms_c: the wire stage against the reference with the result and with
             the prior, degC (NaN: no data).
         sigma: the estimate's uncertainty, or None (format /2: the prior's).
+        fast_peltier_share: the share of e_ss Q passed to the wire's face at once, that the
+            wire was fitted with (0: format /2, fitted without), in [0, 1].
     """
 
     contact_time_s: FloatArray
@@ -230,6 +237,7 @@ class WireCalibration:
     rms_c: FloatArray
     prior_rms_c: FloatArray
     sigma: UncertaintyParams | None = None
+    fast_peltier_share: float = 0.0
 
     def __post_init__(self) -> None:
         tau = np.array(self.contact_time_s, dtype=np.float64)
@@ -248,12 +256,19 @@ class WireCalibration:
         if any(np.shape(getattr(self, n)) != tau.shape for n in _WIRE_KEYS) or (
                 self.sigma is not None and self.sigma.shape != tau.shape):
             raise CalibrationError('wire arrays must share one shape')
+        share = self.fast_peltier_share
+        if not (isinstance(share, (int, float)) and 0.0 <= share <= 1.0):
+            raise CalibrationError(f'wire.fast_peltier_share must lie in [0, 1], got {share!r}')
+        if share and self.sigma is None:
+            raise CalibrationError('a wire fitted with a fast Peltier share needs its '
+                                   f'uncertainty too (format {FORMAT_UNCERTAINTY!r})')
 
     @classmethod
-    def from_fit(cls, fit: WireFit, sigma: UncertaintyParams | None = None) -> WireCalibration:
+    def from_fit(cls, fit: WireFit, sigma: UncertaintyParams | None = None,
+                 fast_peltier_share: float = 0.0) -> WireCalibration:
         """Keep what a :func:`~ted_array_driver.core.identification.wire_fit.fit_wire` found."""
         return cls(fit.params.contact_time_s, fit.heating_shift_c, fit.cooling_shift_c,
-                   fit.method, fit.rms_c, fit.prior_rms_c, sigma)
+                   fit.method, fit.rms_c, fit.prior_rms_c, sigma, fast_peltier_share)
 
     def apply(self, alloy: WireParams) -> WireParams:
         """Return ``alloy`` (the driver's prior) with these contact times and shifts."""
@@ -400,7 +415,8 @@ class Calibration:
             document['wire'] = {key: wire[key] for key in _WIRE_KEYS}
             if w.sigma is not None:
                 document['wire'].update(sigma_floor_c=w.sigma.floor_c.tolist(),
-                                        sigma_rate_gain_s=w.sigma.rate_gain_s.tolist())
+                                        sigma_rate_gain_s=w.sigma.rate_gain_s.tolist(),
+                                        fast_peltier_share=float(w.fast_peltier_share))
         return document
 
     def to_yaml(self) -> str:
@@ -463,11 +479,12 @@ class Calibration:
         wire = None
         if 'wire' in document:
             with_sigma = document['format'] == FORMAT_UNCERTAINTY
-            w = _mapping('wire', document['wire'], _WIRE_KEYS + (_SIGMA_KEYS if with_sigma
+            w = _mapping('wire', document['wire'], _WIRE_KEYS + (_FORMAT_3_KEYS if with_sigma
                                                                  else ()))
             arrays = {key: _grid(f'wire.{key}', w[key], shape) for key in _WIRE_FLOATS}
-            sigma = None
+            sigma, share = None, 0.0
             if with_sigma:
+                share = _number('wire.fast_peltier_share', w['fast_peltier_share'])
                 grids = [_grid(f'wire.{key}', w[key], shape) for key in _SIGMA_KEYS]
                 try:
                     sigma = UncertaintyParams(*grids)
@@ -475,7 +492,7 @@ class Calibration:
                     raise CalibrationError(f'wire.sigma_{exc}') from exc
             wire = WireCalibration(
                 method=_code_grid('wire.method', w['method'], _WIRE_METHOD_NAMES, shape),
-                sigma=sigma, **arrays)
+                sigma=sigma, fast_peltier_share=share, **arrays)
         return cls(params, provenance, quality, wire)
 
     @classmethod
@@ -558,3 +575,16 @@ def _code_grid(name: str, value: Any,
         return np.array([[codes[item] for item in row] for row in rows], dtype=np.uint8)
     except (KeyError, TypeError) as exc:
         raise CalibrationError(f'{name} must hold {", ".join(codes)}; found {exc}') from exc
+
+
+def thermal_calibration(wire: WireCalibration | None, alloy: WireParams,
+                        ) -> tuple[WireParams, UncertaintyParams | None, float]:
+    """Return the thermal estimator's wire, uncertainty and fast Peltier share.
+
+    ``alloy``: the driver's prior (its ``mf_c`` .. ``af_c``); without a wire section, the
+    priors (the uncertainty's, and :data:`~ted_array_driver.core.estimation.thermal.
+    FAST_PELTIER_SHARE`, the one a new calibration is fitted with).
+    """
+    if wire is None:
+        return alloy, None, FAST_PELTIER_SHARE
+    return wire.apply(alloy), wire.sigma, wire.fast_peltier_share

@@ -18,6 +18,7 @@ from ted_array_driver.core.estimation import (
     seed_params,
     simulate,
 )
+from ted_array_driver.core.estimation.thermal import FAST_PELTIER_SHARE, fast_peltier_face
 from ted_array_driver.core.estimation.uncertainty import uncertainty_prior
 from ted_array_driver.core.estimation.wire import WireParams, simulate_wire, wire_prior
 from ted_array_driver.core.geometry import ArrayShape
@@ -81,8 +82,9 @@ def fit_wire_stage(recording: Recording, params: EstimatorParams,
                    prior: WireParams | None = None) -> WireCalibration:
     """Fit the wire stage's contact times and branch shifts, then the estimate's uncertainty.
 
-    The face is eq. 23 run open-loop with ``params`` on the recording's readings, as the
-    driver runs it; ``prior`` defaults to the data sheet's (Flexinol 70 degC, the driver's
+    The face is eq. 23 run open-loop with ``params`` on the recording's readings, with the
+    Peltier work's fast part (:class:`~ted_array_driver.core.estimation.thermal.FastPeltier`),
+    as the driver runs it; ``prior`` defaults to the data sheet's (Flexinol 70 degC, the driver's
     default transformation temperatures). The uncertainty's variance model is fitted to the
     thermal estimate's residuals with the fitted wire
     (:mod:`~ted_array_driver.core.identification.uncertainty_fit`). Never raises for lack of
@@ -93,9 +95,10 @@ def fit_wire_stage(recording: Recording, params: EstimatorParams,
     face = simulate(params, recording.heat_exchanger_c, recording.joule_a2,
                     recording.seebeck_v, recording.usable, DEFAULT_MAX_HOLD_S,
                     peltier_w=recording.peltier_w).temp_c
-    fit = fit_wire(face, recording.reference_c, recording.usable,
+    drive = fast_peltier_face(params, face, recording.peltier_w, FAST_PELTIER_SHARE)
+    fit = fit_wire(drive, recording.reference_c, recording.usable,
                    prior or wire_prior(shape), recording.rate_hz)
-    estimate, _ = simulate_wire(fit.params, face, recording.rate_hz)
+    estimate, _ = simulate_wire(fit.params, drive, recording.rate_hz)
     sigma = fit_uncertainty(estimate, face, recording.reference_c, recording.usable,
                             recording.rate_hz, uncertainty_prior(shape))
-    return WireCalibration.from_fit(fit, sigma.params)
+    return WireCalibration.from_fit(fit, sigma.params, FAST_PELTIER_SHARE)

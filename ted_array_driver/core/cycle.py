@@ -20,7 +20,7 @@ import numpy.typing as npt
 from can import Message
 
 from ted_array_driver.core.arrays import FloatArray
-from ted_array_driver.core.calibration_file import WireCalibration
+from ted_array_driver.core.calibration_file import WireCalibration, thermal_calibration
 from ted_array_driver.core.config import DriverConfig
 from ted_array_driver.core.control import TemperatureController
 from ted_array_driver.core.cycle_state import (
@@ -164,8 +164,7 @@ class ArrayDriver:
         self.decimator = Decimator(self.host_factor, self.shape) if self.host_factor > 1 else None
         alloy = wire_prior(self.shape, config.segments.transformation_c)
         self.estimator = make_estimator(config.estimator, params, config.max_hold_s,
-                                        alloy if wire is None else wire.apply(alloy),
-                                        None if wire is None else wire.sigma)
+                                        *thermal_calibration(wire, alloy))
         self.params = params
         self.planner = SegmentPlanner(shape, config.segments)
         self.controller = TemperatureController(shape, config.control)

@@ -297,8 +297,9 @@ def _fit_lines(calibration: Calibration, fallback: Sequence[str]) -> list[str]:
     if wire is not None:
         counts = {m: int(np.count_nonzero(wire.method == m)) for m in WireFitMethod}
         tau_ms = 1e3 * wire.contact_time_s
-        lines.append(f'wire contact time (estimator thermal): {tau_ms.min():.1f}..'
-                     f'{tau_ms.max():.1f} ms, ' + ', '.join(
+        share = wire.fast_peltier_share
+        lines.append(f'wire contact time (estimator thermal; {share:g} of the Peltier work at '
+                     f'once): {tau_ms.min():.1f}..{tau_ms.max():.1f} ms, ' + ', '.join(
                          f'{m.name.lower()} {c}' for m, c in counts.items() if c)
                      + f'; As, Af shifted {wire.heating_shift_c.min():+.1f}..'
                      f'{wire.heating_shift_c.max():+.1f}, Mf, Ms '

@@ -30,8 +30,9 @@ from typing import Any
 import numpy as np
 
 from ted_array_driver.core.arrays import FloatArray
-from ted_array_driver.core.calibration_file import Calibration
+from ted_array_driver.core.calibration_file import Calibration, thermal_calibration
 from ted_array_driver.core.estimation import simulate
+from ted_array_driver.core.estimation.thermal import fast_peltier_face
 from ted_array_driver.core.estimation.uncertainty import simulate_uncertainty, uncertainty_prior
 from ted_array_driver.core.estimation.wire import simulate_wire, wire_prior
 from ted_array_driver.core.geometry import ArrayShape
@@ -100,14 +101,11 @@ def replay(trace: Trace, calibration: Calibration, max_hold_s: float = 0.1) -> R
     face = simulate(calibration.params, trace.heat_exchanger_c, trace.joule_a2,
                     trace.seebeck_v, trace.valid, max_hold_s,
                     peltier_w=trace.peltier_w).temp_c
-    wire = wire_prior(ArrayShape(*calibration.shape))
-    if calibration.wire is not None:
-        wire = calibration.wire.apply(wire)
-    temp, fraction = simulate_wire(wire, face, calibration.rate_hz)
-    sigma = None if calibration.wire is None else calibration.wire.sigma
-    if sigma is None:
-        sigma = uncertainty_prior(ArrayShape(*calibration.shape))
-    sigma_c, _ = simulate_uncertainty(sigma, face, calibration.rate_hz)
+    shape = ArrayShape(*calibration.shape)
+    wire, sigma, share = thermal_calibration(calibration.wire, wire_prior(shape))
+    drive = fast_peltier_face(calibration.params, face, trace.peltier_w, share)
+    temp, fraction = simulate_wire(wire, drive, calibration.rate_hz)
+    sigma_c, _ = simulate_uncertainty(sigma or uncertainty_prior(shape), face, calibration.rate_hz)
     return Replay(face, temp, fraction, sigma_c)
 
 

@@ -105,15 +105,17 @@ def test_the_file_names_the_bag_the_rate_and_the_software(calibrated: Calibrated
 
 def test_the_wire_stage_finds_no_lag_in_a_bag_of_eq23_alone(calibrated: Calibrated) -> None:
     # The synthetic reference is eq. 23 itself: no wire lags it, so every segment whose
-    # data shows transients is held at the shortest contact time, the others at the prior.
+    # data shows transients gets a short contact time, nearly all the shortest (the fast
+    # Peltier part moves the wire's face off eq. 23's by a little), the others the prior.
     loaded = Calibration.load(calibrated.output)
     assert loaded.wire is not None
-    method = loaded.wire.method
-    assert np.all(np.isin(method, [WireFitMethod.BOUNDED, WireFitMethod.PRIOR]))
+    method, tau = loaded.wire.method, loaded.wire.contact_time_s
+    seen = method != WireFitMethod.PRIOR
     bounded = method == WireFitMethod.BOUNDED
-    assert bounded.any()
-    assert_allclose(loaded.wire.contact_time_s[bounded], 0.4 * prior_contact_time_s())
-    assert 'wire contact time (estimator thermal)' in calibrated.run.out
+    assert np.count_nonzero(bounded) >= 0.9 * np.count_nonzero(seen) > 0
+    assert_allclose(tau[bounded], 0.4 * prior_contact_time_s())
+    assert np.all(tau[seen] <= 0.6 * prior_contact_time_s())
+    assert 'wire contact time (estimator thermal; 0.15 of the Peltier work' in calibrated.run.out
 
 
 def test_stdout_summarises_the_fit_and_lists_the_worst_segments(calibrated: Calibrated) -> None:

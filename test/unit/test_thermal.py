@@ -13,7 +13,12 @@ from ted_array_driver.core.cycle import ArrayDriver
 from ted_array_driver.core.cycle_state import CycleState
 from ted_array_driver.core.errors import ConfigError
 from ted_array_driver.core.estimation import DynamicEstimator, seed_params
-from ted_array_driver.core.estimation.thermal import ThermalEstimator, make_estimator
+from ted_array_driver.core.estimation.thermal import (
+    FastPeltier,
+    ThermalEstimator,
+    fast_peltier_face,
+    make_estimator,
+)
 from ted_array_driver.core.estimation.uncertainty import (
     PRIOR_FLOOR_C,
     PRIOR_RATE_GAIN_S,
@@ -161,3 +166,33 @@ def test_an_alloy_changed_at_run_time_moves_the_wire_and_keeps_its_state() -> No
     with pytest.raises(ConfigError):
         estimator.set_alloy((42.0, 52.0, 70.0, 80.0), (42.0, 52.0, 40.0, 80.0))
     assert np.all(estimator.wire.params.as_c == 71.0)
+
+
+def test_the_fast_peltier_part_passes_a_share_at_once_and_leaves_the_steady_state() -> None:
+    params = shipped_params()
+    shape = params.shape
+    pole = 1.0 - (params.b0_c_per_v + params.b1_c_per_v) / params.b_ss_c_per_v
+    stage = FastPeltier(params, 0.15)
+    face = np.full(shape, 50.0)
+    q = np.full(shape, 0.5)
+    np.testing.assert_array_equal(stage.step(face, q), face)      # a start is no step
+    step = stage.step(face, q + 1.0)                               # Q up by 1 W
+    np.testing.assert_allclose(step - face, 0.15 * params.e_ss_c_per_w * pole, rtol=1e-12)
+    for _ in range(3000):                                           # 60 s, ~25 poles
+        out = stage.step(face, q + 1.0)
+    np.testing.assert_allclose(out, face, atol=1e-6)                # eq. 5 unchanged
+    # A NaN Q adds nothing and keeps the low-pass; the next finite one resumes from it.
+    lost = q + 2.0
+    lost[0, 0] = math.nan
+    out = stage.step(face, lost)
+    assert out[0, 0] == 50.0 and out[1, 1] > 50.0
+    np.testing.assert_allclose(stage.step(face, q + 2.0)[0, 0] - 50.0,
+                               0.15 * params.e_ss_c_per_w[0, 0] * pole[0, 0], rtol=1e-6)
+    # Sequences give the same as the steps; the share is checked.
+    faces = np.full((5, *shape), 50.0)
+    qs = np.stack([q, q + 1.0, q + 1.0, q, q])
+    expected = FastPeltier(params, 0.15)
+    for k, row in enumerate(fast_peltier_face(params, faces, qs, 0.15)):
+        np.testing.assert_array_equal(row, expected.step(faces[k], qs[k]))
+    with pytest.raises(ValueError, match='share'):
+        FastPeltier(params, 1.5)

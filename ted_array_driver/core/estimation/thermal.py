@@ -4,15 +4,33 @@ Eq. 23 (:mod:`.arx`) turns V_S, P, Q and T_C into the temperature under the wire
 stage (:mod:`.wire`) adds what eq. 23 has no state for, the wire's own heat capacity on its
 contact and the latent heat and hysteresis of its transformation. Against the sim's truth,
 over the goal-cycling run of ``bench_estimators``, that takes the maximum error from ~11 to
-~3.4 degC and the RMS from 0.66 to 0.28, at ~23 us more per step (34 us for 96 segments);
-the wire stage's fraction is a sensorless estimate of each segment's austenite fraction,
-and :mod:`.uncertainty` gives each estimate its 1 sigma.
+~2.4 degC and the RMS from 0.65 to 0.24 (with the part below); the wire stage's fraction is
+a sensorless estimate of each segment's austenite fraction, and :mod:`.uncertainty` gives
+each estimate its 1 sigma.
+
+Between the two, the face that drives the wire gets the Peltier work's fast part
+(:class:`FastPeltier`). Eq. 23 lets the Peltier work Q (i duty V_S) reach the face only
+through its pole, the plate's time constant of seconds, as in eq. 5's steady state
+(e_ss Q); but the junctions' Peltier heat follows the current at once (in the sim the bottom
+face warms by ~15 K within 80 ms of a reversal to full cooling), and eq. 23's face reads
+~1 degC low under full drive either way. A share FAST_PELTIER_SHARE of e_ss Q is passed at
+once: high-passed through eq. 23's own pole, so that the steady state (eq. 5, the
+constraint of eq. 22) does not move. The share was chosen on the excitations (the l4
+error of the wire stage over their transients, the wire as fitted without the share, is
+lowest at 0.15-0.2 on all three plants of ``bench_estimators``); over their goal runs it
+took the RMS from 0.27-0.34 to 0.24-0.29 degC and the maximum from 3.0-4.3 to 2.4-3.1,
+and the fitted contact times from ~22 ms to ~27 ms, the data sheet's 26.5.
 
 Gaps are eq. 23's: a segment INVALID there has no face, and its wire restarts at the face
 when readings return (:class:`.wire.WireStage`).
 """
 
 from __future__ import annotations
+
+import math
+
+import numpy as np
+import numpy.typing as npt
 
 from ted_array_driver.core.arrays import BoolArray, FloatArray
 from ted_array_driver.core.errors import CalibrationError, ConfigError
@@ -24,8 +42,64 @@ from ted_array_driver.core.estimation.uncertainty import (
     UncertaintyParams,
     uncertainty_prior,
 )
-from ted_array_driver.core.estimation.wire import WireParams, WireStage
+from ted_array_driver.core.estimation.wire import WireParams, WireStage, face_sequence
 from ted_array_driver.core.geometry import ArrayShape
+
+#: The share of eq. 5's Peltier-work term e_ss Q that reaches the face at once (module
+#: docstring).
+FAST_PELTIER_SHARE = 0.15
+
+
+class FastPeltier:
+    """The face that drives the wire: eq. 23's plus the fast part of the Peltier work.
+
+    ``share * e_ss * (Q - Q_lp)``, Q_lp being Q through eq. 23's pole ``a1`` (the last
+    finite Q where one is NaN; the first finite Q starts it, so a start is no step).
+    """
+
+    def __init__(self, params: EstimatorParams, share: float = FAST_PELTIER_SHARE) -> None:
+        if not (math.isfinite(share) and 0.0 <= share <= 1.0):
+            raise ValueError(f'share must lie in [0, 1], got {share!r}')
+        shape = params.shape
+        self._pole = 1.0 - (params.b0_c_per_v + params.b1_c_per_v) / params.b_ss_c_per_v
+        self._gain = share * params.e_ss_c_per_w
+        self._slow = np.full(shape, math.nan)      # Q_lp
+        self._fast = np.empty(shape)               # Q - Q_lp, then the face
+        self._flat = self._fast.reshape(-1)
+        self._ones = np.ones(self._flat.size)
+        self.face_c = self._fast.view()
+        self.face_c.setflags(write=False)
+
+    def step(self, face_c: FloatArray, peltier_w: FloatArray) -> FloatArray:
+        """Return ``face_c`` with the fast part added (a read-only view, overwritten)."""
+        fast, slow = self._fast, self._slow
+        np.subtract(peltier_w, slow, out=fast)
+        if math.isfinite(self._flat.dot(self._ones)):
+            fast *= self._pole                      # Q_t - Q_lp,t = a1 (Q_t - Q_lp,t-1)
+            np.subtract(peltier_w, fast, out=slow)  # Q_lp,t
+        else:
+            finite = np.isfinite(peltier_w)
+            np.copyto(slow, peltier_w, where=finite & np.isnan(slow))
+            np.subtract(np.where(finite, peltier_w, slow), slow, out=fast)
+            np.nan_to_num(fast, copy=False, nan=0.0)
+            fast *= self._pole
+            np.subtract(peltier_w, fast, out=slow, where=finite)
+        fast *= self._gain
+        fast += face_c
+        face: FloatArray = self.face_c
+        return face
+
+
+def fast_peltier_face(params: EstimatorParams, face_c: npt.ArrayLike, peltier_w: npt.ArrayLike,
+                      share: float = FAST_PELTIER_SHARE) -> FloatArray:
+    """Run :class:`FastPeltier` over sequences (n, axes, segments); return the faces."""
+    face = face_sequence(face_c, params.shape)
+    peltier = face_sequence(peltier_w, params.shape)
+    stage = FastPeltier(params, share)
+    out = np.empty_like(face)
+    for k in range(face.shape[0]):
+        out[k] = stage.step(face[k], peltier[k])
+    return out
 
 
 class ThermalEstimator:
@@ -33,13 +107,16 @@ class ThermalEstimator:
 
     ``output.temp_c`` is the wire's temperature; ``face_c`` eq. 23's face estimate,
     ``fraction`` the austenite fraction and ``sigma_c`` the estimate's 1 sigma (the prior's
-    model without ``uncertainty``), read-only views overwritten by each step.
+    model without ``uncertainty``), read-only views overwritten by each step. The wire is
+    driven by the face with ``fast_peltier_share`` of the Peltier work (:class:`FastPeltier`;
+    the calibration's, which its wire was fitted with).
     """
 
     def __init__(self, params: EstimatorParams, wire: WireParams,
                  max_hold_s: float = DEFAULT_MAX_HOLD_S,
                  max_bridge_s: float = DEFAULT_MAX_BRIDGE_S,
-                 uncertainty: UncertaintyParams | None = None) -> None:
+                 uncertainty: UncertaintyParams | None = None,
+                 fast_peltier_share: float = FAST_PELTIER_SHARE) -> None:
         if uncertainty is None:
             uncertainty = uncertainty_prior(ArrayShape(*params.shape))
         for name, shape in (('wire', wire.shape), ('uncertainty', uncertainty.shape)):
@@ -47,6 +124,7 @@ class ThermalEstimator:
                 raise ValueError(f'{name} parameters of shape {shape} for an array of '
                                  f'{params.shape}')
         self.face = DynamicEstimator(params, max_hold_s, max_bridge_s)
+        self.fast_peltier = FastPeltier(params, fast_peltier_share)
         self.wire = WireStage(wire, params.rate_hz)
         self.uncertainty = Uncertainty(uncertainty, params.rate_hz)
         face = self.face.output
@@ -90,17 +168,19 @@ class ThermalEstimator:
              valid: BoolArray | None = None, *, peltier_w: FloatArray) -> EstimatorOutput:
         """Advance one step (the arguments of :meth:`DynamicEstimator.step`)."""
         face = self.face.step(heat_exchanger_c, joule_a2, seebeck_v, valid, peltier_w=peltier_w)
-        self.wire.step(face.temp_c)
+        self.wire.step(self.fast_peltier.step(face.temp_c, peltier_w))
         self.uncertainty.step(face.temp_c)
         return self.output
 
 
 def make_estimator(name: str, params: EstimatorParams, max_hold_s: float,
                    wire: WireParams, uncertainty: UncertaintyParams | None = None,
+                   fast_peltier_share: float = FAST_PELTIER_SHARE,
                    ) -> DynamicEstimator | ThermalEstimator:
     """Return the estimator the ``estimator`` parameter names: ``arx`` or ``thermal``."""
     if name == 'arx':
         return DynamicEstimator(params, max_hold_s)
     if name == 'thermal':
-        return ThermalEstimator(params, wire, max_hold_s, uncertainty=uncertainty)
+        return ThermalEstimator(params, wire, max_hold_s, uncertainty=uncertainty,
+                                fast_peltier_share=fast_peltier_share)
     raise ValueError(f"estimator must be 'arx' or 'thermal', got {name!r}")

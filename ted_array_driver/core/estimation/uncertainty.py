@@ -16,9 +16,9 @@ fitted per segment from the calibration's residuals against its reference
 not observed, so a Kalman filter's covariance would only restate its assumed noises.
 
 Fitted in-sample (the calibration's own residuals), on the goal-cycling runs of
-``bench_estimators`` (other trajectories, three plants) it covers 65-66% of the errors at
+``bench_estimators`` (other trajectories, three plants) it covers 66-69% of the errors at
 1 sigma and 90-93% at 2 (a Gaussian: 68% and 95%); in the second after a current reversal
-60-68% and 98.5-99.3%. It is widest where it should be and narrow at rest above 90 degC,
+58-67% and 97-98%. It is widest where it should be and narrow at rest above 90 degC,
 which the excitation barely holds (78% at 2 sigma there). So 2 sigma reads as about 90%.
 The safety gate (:mod:`ted_array_driver.core.safety`) and the segment logic
 (:mod:`ted_array_driver.core.segments`: a phase changes once the estimate is past its

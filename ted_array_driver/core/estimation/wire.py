@@ -268,7 +268,8 @@ class WireStage:
         falling *= self._cool_rate
         np.maximum(xi, rising, out=xi)
         np.minimum(xi, falling, out=xi)
-        np.clip(xi, 0.0, 1.0, out=xi)
+        np.maximum(xi, 0.0, out=xi)                       # np.clip costs twice these two
+        np.minimum(xi, 1.0, out=xi)
         np.multiply(p.latent_temp_k, xi, out=rising)
         np.subtract(enthalpy, rising, out=temp)
         np.copyto(self._out_temp, temp)
