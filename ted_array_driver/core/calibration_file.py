@@ -42,7 +42,9 @@ The ``thermal`` estimator's wire stage adds a section, and with it the format be
       rms_c:           [[...]] # wire stage against the reference, degC (.nan: no data)
       prior_rms_c:     [[...]] # the same with the data-sheet prior, degC
 
-Files without it give the ``thermal`` estimator the prior (core/estimation/wire.py).
+Files without it give the ``thermal`` estimator the prior (core/estimation/wire.py) and
+the fast Peltier share a new calibration is fitted with (the data sheet's contact time fits
+a wire driven that way).
 Format ``ted_array_calibration/3`` is ``/2`` whose wire section also holds the estimate's
 uncertainty (core/estimation/uncertainty.py; a ``/2`` file gives its prior) and the share
 of the Peltier work that the wire was fitted with (core/estimation/thermal.py; a ``/2``
@@ -69,6 +71,7 @@ from __future__ import annotations
 
 import datetime
 import math
+import numbers
 import os
 import pathlib
 from collections.abc import Mapping
@@ -257,8 +260,10 @@ class WireCalibration:
                 self.sigma is not None and self.sigma.shape != tau.shape):
             raise CalibrationError('wire arrays must share one shape')
         share = self.fast_peltier_share
-        if not (isinstance(share, (int, float)) and 0.0 <= share <= 1.0):
+        if isinstance(share, bool) or not isinstance(share, numbers.Real) or not (
+                0.0 <= float(share) <= 1.0):
             raise CalibrationError(f'wire.fast_peltier_share must lie in [0, 1], got {share!r}')
+        object.__setattr__(self, 'fast_peltier_share', float(share))
         if share and self.sigma is None:
             raise CalibrationError('a wire fitted with a fast Peltier share needs its '
                                    f'uncertainty too (format {FORMAT_UNCERTAINTY!r})')

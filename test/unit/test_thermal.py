@@ -14,6 +14,7 @@ from ted_array_driver.core.cycle_state import CycleState
 from ted_array_driver.core.errors import ConfigError
 from ted_array_driver.core.estimation import DynamicEstimator, seed_params
 from ted_array_driver.core.estimation.thermal import (
+    FAST_PELTIER_SHARE,
     FastPeltier,
     ThermalEstimator,
     fast_peltier_face,
@@ -82,6 +83,16 @@ def test_the_driver_gives_the_wire_the_alloy_and_the_calibration() -> None:
     driver = ArrayDriver(config, shipped_params(), 0.0, dataclasses.replace(wire, sigma=sigma))
     assert isinstance(driver.estimator, ThermalEstimator)
     assert driver.estimator.uncertainty.params is sigma
+    # The share the calibration's wire was fitted with: format 2 (none) 0, format 3 its own,
+    # no wire section the default a new calibration is fitted with.
+    assert driver.estimator.fast_peltier.share == 0.0
+    driver = ArrayDriver(config, shipped_params(), 0.0,
+                         dataclasses.replace(wire, sigma=sigma, fast_peltier_share=0.3))
+    assert isinstance(driver.estimator, ThermalEstimator)
+    assert driver.estimator.fast_peltier.share == 0.3
+    driver = ArrayDriver(config, shipped_params(), 0.0, None)
+    assert isinstance(driver.estimator, ThermalEstimator)
+    assert driver.estimator.fast_peltier.share == FAST_PELTIER_SHARE
 
 
 def uncertainty_prior_default(driver: ArrayDriver) -> UncertaintyParams:
@@ -181,18 +192,32 @@ def test_the_fast_peltier_part_passes_a_share_at_once_and_leaves_the_steady_stat
     for _ in range(3000):                                           # 60 s, ~25 poles
         out = stage.step(face, q + 1.0)
     np.testing.assert_allclose(out, face, atol=1e-6)                # eq. 5 unchanged
-    # A NaN Q adds nothing and keeps the low-pass; the next finite one resumes from it.
+    # A NaN Q is the last finite one (as in eq. 23): Q held at q + 1, no new fast part.
     lost = q + 2.0
     lost[0, 0] = math.nan
     out = stage.step(face, lost)
-    assert out[0, 0] == 50.0 and out[1, 1] > 50.0
+    assert out[0, 0] == pytest.approx(50.0, abs=1e-6) and out[1, 1] > 50.0
     np.testing.assert_allclose(stage.step(face, q + 2.0)[0, 0] - 50.0,
                                0.15 * params.e_ss_c_per_w[0, 0] * pole[0, 0], rtol=1e-6)
+    # A face unknown for a step (eq. 23 restarts from eq. 5 after it): the first Q after
+    # starts the low-pass again, no step however far Q moved.
+    gone = face.copy()
+    gone[1, 1] = math.nan
+    assert math.isnan(stage.step(gone, q + 2.0)[1, 1])
+    moved = q + 2.0
+    moved[1, 1] = 9.0
+    assert stage.step(face, moved)[1, 1] == 50.0
+    # A share of 0 (a format-2 calibration, fitted without) gives eq. 23's face exactly.
+    plain = FastPeltier(params, 0.0)
+    for value in (0.5, 3.0, math.nan, 1.0):
+        np.testing.assert_array_equal(plain.step(face, np.full(shape, value)), face)
+    assert plain.share == 0.0 and stage.share == 0.15
     # Sequences give the same as the steps; the share is checked.
     faces = np.full((5, *shape), 50.0)
     qs = np.stack([q, q + 1.0, q + 1.0, q, q])
     expected = FastPeltier(params, 0.15)
     for k, row in enumerate(fast_peltier_face(params, faces, qs, 0.15)):
         np.testing.assert_array_equal(row, expected.step(faces[k], qs[k]))
-    with pytest.raises(ValueError, match='share'):
-        FastPeltier(params, 1.5)
+    for bad in (1.5, -0.1, math.nan, True):
+        with pytest.raises(ValueError, match='share'):
+            FastPeltier(params, bad)

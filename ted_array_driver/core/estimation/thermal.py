@@ -19,7 +19,9 @@ constraint of eq. 22) does not move. The share was chosen on the excitations (th
 error of the wire stage over their transients, the wire as fitted without the share, is
 lowest at 0.15-0.2 on all three plants of ``bench_estimators``); over their goal runs it
 took the RMS from 0.27-0.34 to 0.24-0.29 degC and the maximum from 3.0-4.3 to 2.4-3.1,
-and the fitted contact times from ~22 ms to ~27 ms, the data sheet's 26.5.
+and the shipped calibration's fitted contact times from 25.4 to 27.5 ms (medians), the
+data sheet's 26.5. The safety gate keeps eq. 23's own face (with the estimate plus two
+sigmas): the fast part is the wire's input, fitted for it.
 
 Gaps are eq. 23's: a segment INVALID there has no face, and its wire restarts at the face
 when readings return (:class:`.wire.WireStage`).
@@ -28,6 +30,7 @@ when readings return (:class:`.wire.WireStage`).
 from __future__ import annotations
 
 import math
+import numbers
 
 import numpy as np
 import numpy.typing as npt
@@ -53,41 +56,50 @@ FAST_PELTIER_SHARE = 0.15
 class FastPeltier:
     """The face that drives the wire: eq. 23's plus the fast part of the Peltier work.
 
-    ``share * e_ss * (Q - Q_lp)``, Q_lp being Q through eq. 23's pole ``a1`` (the last
-    finite Q where one is NaN; the first finite Q starts it, so a start is no step).
+    ``share * e_ss * (Q - Q_lp)``, Q_lp being Q through eq. 23's pole ``a1``. Gaps follow
+    eq. 23: a NaN Q is the last finite one; the first finite Q starts Q_lp, and so does the
+    first after the face was unknown (eq. 23 restarts from eq. 5 there), so that a start is
+    no step.
     """
 
     def __init__(self, params: EstimatorParams, share: float = FAST_PELTIER_SHARE) -> None:
-        if not (math.isfinite(share) and 0.0 <= share <= 1.0):
-            raise ValueError(f'share must lie in [0, 1], got {share!r}')
+        if isinstance(share, bool) or not isinstance(share, numbers.Real) or not (
+                0.0 <= float(share) <= 1.0):
+            raise ValueError(f'share must be a number in [0, 1], got {share!r}')
+        self.share = float(share)
         shape = params.shape
-        self._pole = 1.0 - (params.b0_c_per_v + params.b1_c_per_v) / params.b_ss_c_per_v
-        self._gain = share * params.e_ss_c_per_w
-        self._slow = np.full(shape, math.nan)      # Q_lp
-        self._fast = np.empty(shape)               # Q - Q_lp, then the face
-        self._flat = self._fast.reshape(-1)
-        self._ones = np.ones(self._flat.size)
-        self.face_c = self._fast.view()
-        self.face_c.setflags(write=False)
+        self._pole: FloatArray = params.a1
+        self._gain: FloatArray = self.share * params.e_ss_c_per_w
+        self._slow: FloatArray = np.full(shape, math.nan)      # Q_lp
+        self._last_q: FloatArray = np.full(shape, math.nan)    # the last finite Q
+        self._drive: FloatArray = np.empty(shape)    # Q - Q_lp, then the face that drives
+        self._flat: FloatArray = self._drive.reshape(-1)
+        self._ones: FloatArray = np.ones(self._flat.size)
+        self._out: FloatArray = self._drive.view()
+        self._out.setflags(write=False)
 
     def step(self, face_c: FloatArray, peltier_w: FloatArray) -> FloatArray:
         """Return ``face_c`` with the fast part added (a read-only view, overwritten)."""
-        fast, slow = self._fast, self._slow
-        np.subtract(peltier_w, slow, out=fast)
+        drive, slow = self._drive, self._slow
+        np.subtract(peltier_w, slow, out=drive)
         if math.isfinite(self._flat.dot(self._ones)):
-            fast *= self._pole                      # Q_t - Q_lp,t = a1 (Q_t - Q_lp,t-1)
-            np.subtract(peltier_w, fast, out=slow)  # Q_lp,t
+            np.copyto(self._last_q, peltier_w)
+            drive *= self._pole                     # Q_t - Q_lp,t = a1 (Q_t - Q_lp,t-1)
+            np.subtract(peltier_w, drive, out=slow)  # Q_lp,t
         else:
-            finite = np.isfinite(peltier_w)
-            np.copyto(slow, peltier_w, where=finite & np.isnan(slow))
-            np.subtract(np.where(finite, peltier_w, slow), slow, out=fast)
-            np.nan_to_num(fast, copy=False, nan=0.0)
-            fast *= self._pole
-            np.subtract(peltier_w, fast, out=slow, where=finite)
-        fast *= self._gain
-        fast += face_c
-        face: FloatArray = self.face_c
-        return face
+            np.copyto(self._last_q, peltier_w, where=np.isfinite(peltier_w))
+            q = self._last_q                        # NaN where no Q was ever finite
+            np.copyto(slow, q, where=np.isnan(slow))
+            np.subtract(q, slow, out=drive)
+            drive *= self._pole
+            np.subtract(q, drive, out=slow)
+            np.copyto(drive, 0.0, where=np.isnan(drive))
+        drive *= self._gain
+        drive += face_c
+        if not math.isfinite(self._flat.dot(self._ones)):
+            np.copyto(slow, math.nan, where=np.isnan(drive))   # a restart is a start
+        out: FloatArray = self._out
+        return out
 
 
 def fast_peltier_face(params: EstimatorParams, face_c: npt.ArrayLike, peltier_w: npt.ArrayLike,

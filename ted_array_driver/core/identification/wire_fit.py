@@ -1,7 +1,8 @@
 """The wire stage's fit: each segment's contact time and transformation temperatures.
 
 The face estimate (eq. 23 run open-loop over the recording, with the segment's fitted
-parameters) drives :class:`~ted_array_driver.core.estimation.wire.WireStage`, and three
+parameters, and the Peltier work's fast part: core/estimation/thermal.py) drives
+:class:`~ted_array_driver.core.estimation.wire.WireStage`, and three
 parameters per segment are fitted against the reference thermocouple, each by a grid and
 a parabola through its best point and the neighbours, minimising the sum of e^4 (which
 weights the largest errors):
@@ -20,7 +21,8 @@ where they are: they trade off (a wire that transforms later looks like one that
 more). On data from the model itself this recovers the contact times within 1% and the
 shifts within 0.15 degC (test/unit/test_wire_fit.py); on the simulated hand, whose wires
 are not this model, the goal run's maximum error went from 4.4 (contact times only) to
-2.8 degC (the shipped calibration, replayed).
+2.8 degC (the shipped calibration of 2026-12-18, replayed on one run, before the fast
+Peltier part; ``bench_estimators`` has today's).
 
 Identification degrades gracefully, never refuses: a segment whose recording has too few
 fast transients to show the lag keeps the prior (:attr:`WireFitMethod.PRIOR`), one whose
