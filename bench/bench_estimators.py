@@ -7,7 +7,10 @@ replayed over its readings. Figures, degC unless said:
 - estimate_thermal_rms_c, _p99_c, _max_c: the thermal estimator on the default plant;
 - estimate_arx_rms_c, _p99_c, _max_c: eq. 23 (the seed's) on the same readings;
 - estimate_variants_rms_c, _max_c (the thermal estimator, the driver's default) and
-  estimate_arx_variants_rms_c, _max_c: the worst over the three plants;
+  estimate_arx_variants_rms_c, _max_c: the worst over the three plants of the acceptance
+  (experiments.estimators.VARIANTS);
+- estimate_plates_rms_c, _max_c and estimate_arx_plates_rms_c, _max_c: the same two on the
+  fourth plant, whose TEDs' ceramic plates hold 89% of their capacity (not in the worst);
 - fraction_rms, contraction_rms: the thermal estimator's austenite fraction per segment and
   the tendon's contraction (share of its full stroke), the worst over the three plants;
 - phase_wrong_calls_per_1000, phase_wrong_calls_arx_per_1000: the driver's phase calls on
@@ -20,7 +23,7 @@ replayed over its readings. Figures, degC unless said:
   came above what the safety gate judges while heating (eq. 23's face and the estimate plus
   GUARD_SIGMAS sigmas; without the sigmas).
 
-Run: ``python -m bench bench_estimators`` (about two and a half minutes: two excitations).
+Run: ``python -m bench bench_estimators`` (about four minutes: three excitations).
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from __future__ import annotations
 from ted_array_driver.core.safety import GUARD_SIGMAS
 from ted_array_sim.experiments.estimators import (
     PLANTS,
+    VARIANTS,
     coverage,
     errors,
     goal_run,
@@ -58,6 +62,11 @@ def run() -> dict[str, float]:
         print(f'   {name}: within 1 / 2 sigma {within.within_1sigma:.3f} / '
               f'{within.within_2sigma:.3f}; after a reversal {within.transient_1sigma:.3f} / '
               f'{within.transient_2sigma:.3f}', flush=True)
+        if name not in VARIANTS:
+            for label, e in (('', thermal), ('arx_', arx)):
+                figures[f'estimate_{label}{name}_rms_c'] = e.rms_c
+                figures[f'estimate_{label}{name}_max_c'] = e.max_c
+            continue
         for key in cover:
             cover[key] = min(cover[key], getattr(within, key))
         if name == 'default':

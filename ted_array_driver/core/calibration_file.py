@@ -53,6 +53,7 @@ file was fitted without, and runs with 0)::
       sigma_floor_c:     [[...]] # 1 sigma at rest, degC, in [0.01, 2]
       sigma_rate_gain_s: [[...]] # its growth per K/s of the face's recent motion, s, [0, 1]
       fast_peltier_share: 0.15   # the share of e_ss Q that reaches the face at once, [0, 1]
+                                 # (calibrate fits it in [0, 0.15], the wire with it)
 
 Q = i * duty * V_S, the Peltier work's input (see :mod:`ted_array_driver.core.estimation`), came
 after the first files: files without ``e_ss_c_per_w`` (and ``peltier_term``) still load, as

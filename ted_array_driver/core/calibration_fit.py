@@ -18,7 +18,6 @@ from ted_array_driver.core.estimation import (
     seed_params,
     simulate,
 )
-from ted_array_driver.core.estimation.thermal import FAST_PELTIER_SHARE, fast_peltier_face
 from ted_array_driver.core.estimation.uncertainty import uncertainty_prior
 from ted_array_driver.core.estimation.wire import WireParams, simulate_wire, wire_prior
 from ted_array_driver.core.geometry import ArrayShape
@@ -29,8 +28,8 @@ from ted_array_driver.core.identification import (
     Recording,
     identify,
 )
+from ted_array_driver.core.identification.fast_peltier_fit import fast_part, fit_wire_and_share
 from ted_array_driver.core.identification.uncertainty_fit import fit_uncertainty
-from ted_array_driver.core.identification.wire_fit import fit_wire
 
 
 def failure_items(identification: Identification) -> list[str]:
@@ -84,21 +83,23 @@ def fit_wire_stage(recording: Recording, params: EstimatorParams,
 
     The face is eq. 23 run open-loop with ``params`` on the recording's readings, with the
     Peltier work's fast part (:class:`~ted_array_driver.core.estimation.thermal.FastPeltier`),
-    as the driver runs it; ``prior`` defaults to the data sheet's (Flexinol 70 degC, the driver's
-    default transformation temperatures). The uncertainty's variance model is fitted to the
-    thermal estimate's residuals with the fitted wire
-    (:mod:`~ted_array_driver.core.identification.uncertainty_fit`). Never raises for lack of
-    data: such a segment keeps the prior, with its reason
+    as the driver runs it, its share fitted with the wire
+    (:mod:`~ted_array_driver.core.identification.fast_peltier_fit`); ``prior`` defaults to
+    the data sheet's (Flexinol 70 degC, the driver's default transformation temperatures).
+    The uncertainty's variance model is fitted to the thermal estimate's residuals with the
+    fitted wire (:mod:`~ted_array_driver.core.identification.uncertainty_fit`). Never raises
+    for lack of data: such a segment keeps the prior, with its reason
     (:mod:`~ted_array_driver.core.identification.wire_fit`).
     """
     shape = ArrayShape(*recording.shape)
     face = simulate(params, recording.heat_exchanger_c, recording.joule_a2,
                     recording.seebeck_v, recording.usable, DEFAULT_MAX_HOLD_S,
                     peltier_w=recording.peltier_w).temp_c
-    drive = fast_peltier_face(params, face, recording.peltier_w, FAST_PELTIER_SHARE)
-    fit = fit_wire(drive, recording.reference_c, recording.usable,
-                   prior or wire_prior(shape), recording.rate_hz)
-    estimate, _ = simulate_wire(fit.params, drive, recording.rate_hz)
+    fast = fast_part(params, face, recording.peltier_w)
+    fitted = fit_wire_and_share(face, fast, recording.reference_c, recording.usable,
+                                prior or wire_prior(shape), recording.rate_hz)
+    estimate, _ = simulate_wire(fitted.wire.params, face + fitted.share * fast,
+                                recording.rate_hz)
     sigma = fit_uncertainty(estimate, face, recording.reference_c, recording.usable,
                             recording.rate_hz, uncertainty_prior(shape))
-    return WireCalibration.from_fit(fit, sigma.params, FAST_PELTIER_SHARE)
+    return WireCalibration.from_fit(fitted.wire, sigma.params, fitted.share)

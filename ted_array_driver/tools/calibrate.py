@@ -25,7 +25,8 @@ What it does:
 3. Builds the :class:`~ted_array_driver.core.identification.Recording`, with the Peltier work
    ``Q = current_a * duty * seebeck_v`` per sample, and runs the identification (eq. 5 with
    the Peltier term, eq. 23, then the thermal estimator's wire: contact time and branch
-   shifts, and the estimate's uncertainty:
+   shifts, the share of the Peltier work its face gets at once, and the estimate's
+   uncertainty:
    :func:`ted_array_driver.core.calibration_fit.calibrate_recording`).
 4. Writes the calibration YAML atomically (:meth:`Calibration.save`) and, with ``--report``,
    the figures and ``summary.txt`` (:mod:`ted_array_driver.tools.report`).
@@ -57,6 +58,7 @@ from ted_array_driver.core.calibration_file import Calibration
 from ted_array_driver.core.calibration_fit import calibrate_recording, listed
 from ted_array_driver.core.errors import CalibrationError, TedArrayError, UsageError
 from ted_array_driver.core.estimation import seed_params
+from ted_array_driver.core.estimation.thermal import FAST_PELTIER_SHARE
 from ted_array_driver.core.geometry import ArrayShape
 from ted_array_driver.core.identification import (
     FitMethod,
@@ -298,8 +300,10 @@ def _fit_lines(calibration: Calibration, fallback: Sequence[str]) -> list[str]:
         counts = {m: int(np.count_nonzero(wire.method == m)) for m in WireFitMethod}
         tau_ms = 1e3 * wire.contact_time_s
         share = wire.fast_peltier_share
-        lines.append(f'wire contact time (estimator thermal; {share:g} of the Peltier work at '
-                     f'once): {tau_ms.min():.1f}..{tau_ms.max():.1f} ms, ' + ', '.join(
+        how = ('its upper bound, light junction faces' if share == FAST_PELTIER_SHARE
+               else 'fitted')
+        lines.append(f'wire contact time (estimator thermal; {share:.3g} of the Peltier work at '
+                     f'once, {how}): {tau_ms.min():.1f}..{tau_ms.max():.1f} ms, ' + ', '.join(
                          f'{m.name.lower()} {c}' for m, c in counts.items() if c)
                      + f'; As, Af shifted {wire.heating_shift_c.min():+.1f}..'
                      f'{wire.heating_shift_c.max():+.1f}, Mf, Ms '

@@ -7,10 +7,16 @@ The plants (:data:`PLANTS`):
 - ``spread15``: seed 2 with a 15% manufacturing spread (instead of 10%);
 - ``slow_faces``: seed 1 whose TEDs hold 30% more heat (heavier ceramic plates: specific
   heat x 1.3) and whose wires lie on a contact 30% worse (0.21 W/K): the face and the wire
-  both slower than the defaults, the direction that makes the reversal lag worse.
+  both slower than the defaults, the direction that makes the reversal lag worse;
+- ``plates``: seed 1 whose TED slabs hold 89% of their heat capacity in their ceramic plates,
+  on the junction faces (``ted_face_capacity_share``), as a real module does: the same total
+  capacity and steady state, faces about three times slower after a reversal
+  (docs/physical_parameters.md). The step toward grounding the plates, measured beside the
+  acceptance's three plants (:data:`VARIANTS`), not instead of the default.
 
-The last two are calibrated here from their own excitation (``excite`` with program seed
-2, then ``calibration_loop.calibrate``: eq. 5 and eq. 23, then the wire's contact times).
+The last three are calibrated here from their own excitation (``excite`` with program seed
+2, then ``calibration_loop.calibrate``: eq. 5 and eq. 23, then the wire and the share of
+the Peltier work its face gets at once).
 Each plant then runs :func:`goal_run` with the driver's default estimator (``thermal``) and
 the estimators are replayed over the run's readings (``replay``): the same inputs for both.
 
@@ -46,6 +52,8 @@ RANGE_C = (40.0, 100.0)
 SETTLE_S = 2.0
 PART_S = 64.0
 _DEFAULT = PlantParams()
+#: The ceramic plates' share of the slab's capacity in the ``plates`` plant (module docstring).
+PLATES_FACE_CAPACITY_SHARE = 0.89
 
 #: The simulator's arguments of each plant (module docstring).
 PLANTS: dict[str, dict[str, Any]] = {
@@ -54,7 +62,13 @@ PLANTS: dict[str, dict[str, Any]] = {
     'slow_faces': {'seed': SIM_SEED, 'plant_params': dataclasses.replace(
         _DEFAULT, ted_specific_heat_j_per_kg_k=1.3 * _DEFAULT.ted_specific_heat_j_per_kg_k,
         contact_conductance_w_per_k=0.7 * _DEFAULT.contact_conductance_w_per_k)},
+    'plates': {'seed': SIM_SEED, 'plant_params': dataclasses.replace(
+        _DEFAULT, ted_face_capacity_share=PLATES_FACE_CAPACITY_SHARE)},
 }
+
+
+#: The plants the estimators' acceptance is judged on (the worst of them is reported).
+VARIANTS = ('default', 'spread15', 'slow_faces')
 
 
 def plant_calibration(name: str) -> Calibration:

@@ -79,6 +79,10 @@ class PlantParams:
     ted_fill_factor: share of the footprint the thermoelectric legs fill (0..1]. The slab
         conducts through the legs only, with fill * k (the ceramics in series are thin and
         good conductors), while its heat capacity is the whole slab's, legs plus ceramics.
+    ted_face_capacity_share: the share of the slab's heat capacity held at its two junction
+        faces, half on each (the ceramic plates), the rest spread through the thickness with
+        the legs. 0 (the default) spreads all of it evenly, the seed's slab; a real module's
+        alumina plates hold most of it (docs/physical_parameters.md).
     ted_nodes: finite-volume nodes through the thickness (>= 5), the end nodes on the two
         junction faces.
     seebeck_v_per_k: lumped Seebeck coefficient alpha of the module, V/K.
@@ -127,6 +131,7 @@ class PlantParams:
     ted_width_m: float = positive(5.0e-3)
     ted_length_m: float = positive(30.0e-3)
     ted_fill_factor: float = bounded(0.35, 0.0, 1.0, low_open=True)
+    ted_face_capacity_share: float = bounded(0.0, 0.0, 0.95)
     ted_nodes: int = 7
     seebeck_v_per_k: float = positive(0.0102)
     ted_resistance_ohm: float = positive(0.68)

@@ -13,8 +13,9 @@ Per segment (vectorised over the batch of segments, row-major flat index
   the face nodes carry half cells, so the faces *are* the junctions and the nodal steady
   state is exact for the quadratic profile of uniform Joule heating. Conduction between
   nodes through the legs only (fill * k, the module's K; the capacity is the whole
-  slab's, legs plus ceramics), Joule heat I^2 R spread uniformly through the thickness,
-  Peltier heat alpha I T (T in kelvin) released at the top face and absorbed at the
+  slab's, legs plus ceramics, spread evenly, or with ``ted_face_capacity_share`` of it in
+  the ceramic plates on the two faces), Joule heat I^2 R spread uniformly through the
+  legs, Peltier heat alpha I T (T in kelvin) released at the top face and absorbed at the
   bottom one (positive current heats the SMA side); electrical input I^2 R + alpha I dT.
 - Bottom face to the brass plate through R_HE; top face to the wire through the contact
   conductance; wire through the foam to ambient; wire to its neighbours on the same axis
@@ -181,6 +182,12 @@ def _network(params: PlantParams, seg: SegmentParams) -> _Network:
     capacity = np.empty((size, nd))
     capacity[:, :n] = c_ted[:, None] / (n - 1)
     capacity[:, [0, n - 1]] *= 0.5                  # half cells on the junction faces
+    # Joule heat per volume is uniform in the legs: each node gets its share of the legs.
+    legs = capacity[:, :n] / c_ted[:, None]
+    plates = params.ted_face_capacity_share
+    if plates:                                      # the plates' share half on each face
+        capacity[:, :n] *= 1.0 - plates
+        capacity[:, [0, n - 1]] += 0.5 * plates * c_ted[:, None]
     capacity[:, wire] = seg.wire_mass_kg.ravel() * params.wire_specific_heat_j_per_kg_k
     g_link = seg.ted_conductance_w_per_k.ravel() * (n - 1)
     g_plate = 1.0 / seg.interface_resistance_k_per_w.ravel()
@@ -203,8 +210,7 @@ def _network(params: PlantParams, seg: SegmentParams) -> _Network:
     inputs[:, 0, _IN_PLATE] = g_plate
     inputs[:, wire, _IN_AMBIENT] = params.foam_conductance_w_per_k
     inputs[:, wire, _IN_NEIGHBOURS] = 1.0
-    # Joule heat per volume is uniform in the legs: each node gets its capacity's share.
-    inputs[:, :n, _IN_JOULE] = capacity[:, :n] / c_ted[:, None]
+    inputs[:, :n, _IN_JOULE] = legs
     inputs[:, n - 1, _IN_PELTIER_TOP] = 1.0
     inputs[:, 0, _IN_PELTIER_BOTTOM] = -1.0
     return _Network(laplacian, inputs, capacity)

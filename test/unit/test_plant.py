@@ -324,6 +324,29 @@ def test_the_module_conducts_through_its_legs_and_stores_heat_in_the_whole_slab(
     assert np.all(np.abs(relative) <= 0.1 + 1e-12) and relative.std() > 0.03
 
 
+def test_ceramic_plates_slow_the_faces_after_a_reversal_and_leave_the_steady_state() -> None:
+    # The plates' share of the slab's capacity on the junction faces: the same total, the
+    # same steady state (the wire within 0.2 K: the even slab's light faces ripple with
+    # the pulses, and the Peltier heat is taken at the start of each), a top face three times
+    # slower right after a current reversal (21 against 7 K in its first 50 ms).
+    base = dataclasses.replace(default_plant_params(), plate_capacity_j_per_k=1.0)
+    plates = dataclasses.replace(base, ted_face_capacity_share=0.8)
+    tops = {}
+    for label, params in (('even', base), ('plates', plates)):
+        plant = Plant(params, shape=ONE, spread=0.0)
+        hold(plant, 0.5, 30.0)
+        steady = plant.sma_temp_c[0, 0], plant.ted_top_c[0, 0]
+        hold(plant, -1.0, 0.05)
+        tops[label] = (*steady, steady[1] - plant.ted_top_c[0, 0])
+    assert abs(tops['plates'][0] - tops['even'][0]) < 0.2, tops
+    assert tops['even'][2] > 2.0 * tops['plates'][2] > 0.0, tops
+    energy = Plant(plates, shape=AXIS, seed=4)
+    hold(energy, 0.6, 2.0)
+    hold(energy, -0.9, 1.0)
+    np.testing.assert_allclose(energy.heat_to_water_j + energy.heat_to_ambient_j
+                               + energy.stored_energy_j(), energy.electrical_energy_j, rtol=1e-6)
+
+
 COOL_TIME_DUTIES = np.array([0.0, -0.2, -0.3, COOL_DUTY, -0.5, -0.6, -0.7, -0.85, -CLAMP])
 
 
@@ -540,6 +563,7 @@ def test_wrong_open_circuit_mask_and_duty_sequence_are_rejected() -> None:
 
 @pytest.mark.parametrize('change', [dict(ted_nodes=4), dict(ted_thickness_m=0.0),
                                     dict(ted_fill_factor=0.0), dict(ted_fill_factor=1.5),
+                                    dict(ted_face_capacity_share=0.99),
                                     dict(mf_c=60.0), dict(as_c=80.0),
                                     dict(foam_conductance_w_per_k=-1.0),
                                     dict(supply_v=float('nan'))])

@@ -15,12 +15,15 @@ through its pole, the plate's time constant of seconds, as in eq. 5's steady sta
 face warms by ~15 K within 80 ms of a reversal to full cooling), and eq. 23's face reads
 ~1 degC low under full drive either way. A share FAST_PELTIER_SHARE of e_ss Q is passed at
 once: high-passed through eq. 23's own pole, so that the steady state (eq. 5, the
-constraint of eq. 22) does not move. The share was chosen on the excitations (the l4
-error of the wire stage over their transients, the wire as fitted without the share, is
-lowest at 0.15-0.2 on all three plants of ``bench_estimators``); over their goal runs it
-took the RMS from 0.27-0.34 to 0.24-0.29 degC and the maximum from 3.0-4.3 to 2.4-3.1,
-and the shipped calibration's fitted contact times from 25.4 to 27.5 ms (medians), the
-data sheet's 26.5. The safety gate keeps eq. 23's own face (with the estimate plus two
+constraint of eq. 22) does not move. FAST_PELTIER_SHARE, 0.15, is the share of light
+junction faces (the sim's even slab), chosen on the excitations (the l4 error of the wire
+stage over their transients, the wire as fitted without the share, is lowest at 0.15-0.2
+on the three plants of ``bench_estimators``); over their goal runs it took the RMS from
+0.27-0.34 to 0.24-0.29 degC and the maximum from 3.0-4.3 to 2.4-3.1, and the shipped
+calibration's fitted contact times from 25.4 to 27.5 ms (medians), the data sheet's
+26.5. It is the prior and the upper bound of the share ``calibrate`` fits per array
+(:mod:`ted_array_driver.core.identification.fast_peltier_fit`): a module whose ceramic
+plates hold most of its heat passes less (~0.05). The safety gate keeps eq. 23's own face (with the estimate plus two
 sigmas): the fast part is the wire's input, fitted for it.
 
 Gaps are eq. 23's: a segment INVALID there has no face, and its wire restarts at the face
@@ -48,8 +51,8 @@ from ted_array_driver.core.estimation.uncertainty import (
 from ted_array_driver.core.estimation.wire import WireParams, WireStage, face_sequence
 from ted_array_driver.core.geometry import ArrayShape
 
-#: The share of eq. 5's Peltier-work term e_ss Q that reaches the face at once (module
-#: docstring).
+#: The share of eq. 5's Peltier-work term e_ss Q that reaches the face at once with light
+#: junction faces: the prior and upper bound of the fitted share (module docstring).
 FAST_PELTIER_SHARE = 0.15
 
 

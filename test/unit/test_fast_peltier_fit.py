@@ -1,0 +1,113 @@
+"""The fast Peltier share's fit, on data from the thermal estimator's own model."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ted_array_driver.core.estimation import seed_params
+from ted_array_driver.core.estimation.thermal import FAST_PELTIER_SHARE, fast_peltier_face
+from ted_array_driver.core.estimation.wire import simulate_wire, wire_prior
+from ted_array_driver.core.geometry import ArrayShape
+from ted_array_driver.core.identification.fast_peltier_fit import (
+    best_share,
+    fast_part,
+    fit_wire_and_share,
+    share_costs,
+)
+
+SHAPE = ArrayShape(3, 4)
+RATE_HZ = 50.0
+
+
+def _signals(seed: int, seconds: float = 120.0) -> tuple[np.ndarray, np.ndarray]:
+    """A face jumping between random levels and a fast part of reversals of its own."""
+    rng = np.random.default_rng(seed)
+    steps = int(seconds * RATE_HZ)
+    hold = int(1.5 * RATE_HZ)
+    levels = rng.uniform(25.0, 110.0, (steps // hold + 1, *SHAPE.shape))
+    face = np.repeat(levels, hold, axis=0)[:steps] + rng.normal(0.0, 0.05, (steps,
+                                                                            *SHAPE.shape))
+    # Q of a drive reversing every 0.4-2 s, its fast part through a 2.4 s pole (as eq. 23).
+    flips = np.cumsum(rng.uniform(0.4, 2.0, 200))
+    sign = np.where(np.searchsorted(flips, np.arange(steps) / RATE_HZ) % 2 == 0, 1.0, -1.0)
+    q = 1.5 * sign[:, None, None] * rng.uniform(0.6, 1.4, SHAPE.shape)
+    a1 = np.exp(-1.0 / (RATE_HZ * 2.4))
+    fast = np.empty_like(q)
+    slow = q[0].copy()
+    for k in range(steps):
+        fast[k] = a1 * (q[k] - slow)
+        slow = q[k] - fast[k]
+    return face, 9.0 * fast                        # e_ss ~ 9 degC/W
+
+
+def _truth(seed: int):
+    rng = np.random.default_rng(seed)
+    prior = wire_prior(SHAPE)
+    return prior.with_contact_time(prior.contact_time_s * rng.uniform(0.7, 1.4, SHAPE.shape))
+
+
+@pytest.mark.parametrize('share', [0.05, 0.09])
+def test_recovers_the_share_and_the_contact_times_within_two_percent(share: float) -> None:
+    face, fast = _signals(1)
+    truth = _truth(2)
+    reference, _ = simulate_wire(truth, face + share * fast, RATE_HZ)
+    fit = fit_wire_and_share(face, fast, reference, np.ones(face.shape, bool),
+                             wire_prior(SHAPE), RATE_HZ)
+    assert fit.share == pytest.approx(share, rel=0.02)
+    assert fit.rounds >= 1
+    np.testing.assert_allclose(fit.wire.params.contact_time_s, truth.contact_time_s, rtol=0.02)
+    # A share 10% off is visibly worse.
+    grid = np.array([share, 1.1 * share])
+    right, off = share_costs(face, fast, reference, np.ones(face.shape, bool), truth, RATE_HZ,
+                             grid)
+    assert off > 10.0 * max(right, 1e-9)
+
+
+def test_a_share_above_the_light_faces_is_held_at_the_bound() -> None:
+    face, fast = _signals(3)
+    truth = _truth(4)
+    reference, _ = simulate_wire(truth, face + 0.3 * fast, RATE_HZ)
+    fit = fit_wire_and_share(face, fast, reference, np.ones(face.shape, bool),
+                             wire_prior(SHAPE), RATE_HZ)
+    assert fit.share == FAST_PELTIER_SHARE and fit.rounds == 0
+
+
+def test_without_peltier_work_the_prior_share_is_kept() -> None:
+    face, _ = _signals(5)
+    truth = _truth(6)
+    reference, _ = simulate_wire(truth, face, RATE_HZ)
+    fit = fit_wire_and_share(face, np.zeros_like(face), reference, np.ones(face.shape, bool),
+                             wire_prior(SHAPE), RATE_HZ)
+    assert fit.share == FAST_PELTIER_SHARE and fit.rounds == 0
+    np.testing.assert_allclose(fit.wire.params.contact_time_s, truth.contact_time_s, rtol=0.02)
+
+
+def test_the_fast_part_is_the_drivers_per_unit_of_share() -> None:
+    params = seed_params(SHAPE, RATE_HZ)
+    rng = np.random.default_rng(7)
+    face = rng.uniform(30.0, 90.0, (400, *SHAPE.shape))
+    peltier = rng.normal(0.0, 1.0, face.shape)
+    face[50:60, 1, 2] = np.nan                     # a gap: the driver's restart rule
+    peltier[100:110, 0, 0] = np.nan
+    part = fast_part(params, face, peltier)
+    for share in (0.05, FAST_PELTIER_SHARE):
+        np.testing.assert_allclose(face + share * part,
+                                   fast_peltier_face(params, face, peltier, share),
+                                   rtol=0, atol=1e-9, equal_nan=True)
+
+
+def test_best_share_refines_inside_and_holds_the_edges() -> None:
+    shares = np.linspace(0.0, 0.15, 7)
+    assert best_share(shares, (shares - 0.062) ** 2) == pytest.approx(0.062, abs=1e-9)
+    assert best_share(shares, (shares - 0.4) ** 2) == 0.15
+    assert best_share(shares, (shares + 0.1) ** 2) == 0.0
+    assert best_share(shares, np.full(7, 3.0)) is None
+    assert best_share(shares, np.full(7, np.nan)) is None
+
+
+def test_shapes_are_checked() -> None:
+    face, fast = _signals(8, seconds=10.0)
+    with pytest.raises(ValueError, match='fast must have'):
+        fit_wire_and_share(face, fast[:, :2], face, np.ones(face.shape, bool),
+                           wire_prior(SHAPE), RATE_HZ)
