@@ -9,8 +9,8 @@ replayed over its readings. Figures, degC unless said:
 - estimate_variants_rms_c, _max_c (the thermal estimator, the driver's default) and
   estimate_arx_variants_rms_c, _max_c: the worst over the three plants of the acceptance
   (experiments.estimators.VARIANTS);
-- estimate_plates_rms_c, _max_c and estimate_arx_plates_rms_c, _max_c: the same two on the
-  fourth plant, whose TEDs' ceramic plates hold 89% of their capacity (not in the worst);
+- estimate_plates_rms_c, _p99_c, _max_c and estimate_arx_plates_*: the same on the fourth
+  plant, whose TEDs' ceramic plates hold 89% of their capacity (not in the worst);
 - fraction_rms, contraction_rms: the thermal estimator's austenite fraction per segment and
   the tendon's contraction (share of its full stroke), the worst over the three plants;
 - phase_wrong_calls_per_1000, phase_wrong_calls_arx_per_1000: the driver's phase calls on
@@ -65,6 +65,7 @@ def run() -> dict[str, float]:
         if name not in VARIANTS:
             for label, e in (('', thermal), ('arx_', arx)):
                 figures[f'estimate_{label}{name}_rms_c'] = e.rms_c
+                figures[f'estimate_{label}{name}_p99_c'] = e.p99_c
                 figures[f'estimate_{label}{name}_max_c'] = e.max_c
             continue
         for key in cover:

@@ -81,8 +81,9 @@ class PlantParams:
         good conductors), while its heat capacity is the whole slab's, legs plus ceramics.
     ted_face_capacity_share: the share of the slab's heat capacity held at its two junction
         faces, half on each (the ceramic plates), the rest spread through the thickness with
-        the legs. 0 (the default) spreads all of it evenly, the seed's slab; a real module's
-        alumina plates hold most of it (docs/physical_parameters.md).
+        the legs, in [0, 0.95] (the legs keep some: every node needs a capacity). 0 (the
+        default) spreads all of it evenly, the seed's slab; a real module's alumina plates
+        hold most of it (docs/physical_parameters.md).
     ted_nodes: finite-volume nodes through the thickness (>= 5), the end nodes on the two
         junction faces.
     seebeck_v_per_k: lumped Seebeck coefficient alpha of the module, V/K.

@@ -9,7 +9,9 @@ from ted_array_driver.core.estimation import seed_params
 from ted_array_driver.core.estimation.thermal import FAST_PELTIER_SHARE, fast_peltier_face
 from ted_array_driver.core.estimation.wire import simulate_wire, wire_prior
 from ted_array_driver.core.geometry import ArrayShape
+from ted_array_driver.core.identification import fast_peltier_fit
 from ted_array_driver.core.identification.fast_peltier_fit import (
+    ShareFitMethod,
     best_share,
     fast_part,
     fit_wire_and_share,
@@ -47,21 +49,48 @@ def _truth(seed: int):
     return prior.with_contact_time(prior.contact_time_s * rng.uniform(0.7, 1.4, SHAPE.shape))
 
 
-@pytest.mark.parametrize('share', [0.05, 0.09])
-def test_recovers_the_share_and_the_contact_times_within_two_percent(share: float) -> None:
-    face, fast = _signals(1)
-    truth = _truth(2)
+def _fit(share: float, seed: int = 1):
+    face, fast = _signals(seed)
+    truth = _truth(seed + 1)
     reference, _ = simulate_wire(truth, face + share * fast, RATE_HZ)
     fit = fit_wire_and_share(face, fast, reference, np.ones(face.shape, bool),
                              wire_prior(SHAPE), RATE_HZ)
+    return fit, truth, face, fast, reference
+
+
+@pytest.mark.parametrize('share', [0.01, 0.05, 0.09, 0.14])
+def test_recovers_the_share_and_the_contact_times_within_two_percent(share: float) -> None:
+    fit, truth, _, _, _ = _fit(share)
     assert fit.share == pytest.approx(share, rel=0.02)
-    assert fit.rounds >= 1
+    assert fit.method == ShareFitMethod.FITTED and fit.rounds >= 1
     np.testing.assert_allclose(fit.wire.params.contact_time_s, truth.contact_time_s, rtol=0.02)
-    # A share 10% off is visibly worse.
-    grid = np.array([share, 1.1 * share])
-    right, off = share_costs(face, fast, reference, np.ones(face.shape, bool), truth, RATE_HZ,
-                             grid)
-    assert off > 10.0 * max(right, 1e-9)
+
+
+def test_a_share_10_percent_off_is_visibly_worse_than_the_fitted_one() -> None:
+    fit, _, face, fast, reference = _fit(0.07)
+    grid = np.array([fit.share, 0.9 * fit.share, 1.1 * fit.share])
+    fitted, low, high = share_costs(face, fast, reference, np.ones(face.shape, bool),
+                                    fit.wire.params, RATE_HZ, grid)
+    print(f'\nsum of e^4: fitted {fitted:.3g}, 10% low {low:.3g}, 10% high {high:.3g}')
+    assert min(low, high) > 3.0 * fitted > 0.0
+
+
+def test_after_the_last_refit_the_share_stays_the_one_the_wire_was_fitted_at(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(fast_peltier_fit, 'SHARE_ROUNDS', 1)
+    fitted = []
+    real = fast_peltier_fit.fit_wire
+
+    def spy(face, *args):
+        fitted.append(face)
+        return real(face, *args)
+
+    monkeypatch.setattr(fast_peltier_fit, 'fit_wire', spy)
+    fit, _, face, fast, _ = _fit(0.05)
+    assert fit.rounds == 1 and len(fitted) == 2
+    # The wire returned is the one fitted last, at the share returned.
+    np.testing.assert_allclose(fitted[-1], face + fit.share * fast)
+    assert fit.share != fast_peltier_fit.FAST_PELTIER_SHARE
 
 
 def test_a_share_above_the_light_faces_is_held_at_the_bound() -> None:
@@ -71,6 +100,7 @@ def test_a_share_above_the_light_faces_is_held_at_the_bound() -> None:
     fit = fit_wire_and_share(face, fast, reference, np.ones(face.shape, bool),
                              wire_prior(SHAPE), RATE_HZ)
     assert fit.share == FAST_PELTIER_SHARE and fit.rounds == 0
+    assert fit.method == ShareFitMethod.BOUNDED
 
 
 def test_without_peltier_work_the_prior_share_is_kept() -> None:
@@ -80,6 +110,7 @@ def test_without_peltier_work_the_prior_share_is_kept() -> None:
     fit = fit_wire_and_share(face, np.zeros_like(face), reference, np.ones(face.shape, bool),
                              wire_prior(SHAPE), RATE_HZ)
     assert fit.share == FAST_PELTIER_SHARE and fit.rounds == 0
+    assert fit.method == ShareFitMethod.PRIOR
     np.testing.assert_allclose(fit.wire.params.contact_time_s, truth.contact_time_s, rtol=0.02)
 
 
@@ -99,7 +130,9 @@ def test_the_fast_part_is_the_drivers_per_unit_of_share() -> None:
 
 def test_best_share_refines_inside_and_holds_the_edges() -> None:
     shares = np.linspace(0.0, 0.15, 7)
-    assert best_share(shares, (shares - 0.062) ** 2) == pytest.approx(0.062, abs=1e-9)
+    # e^4 of an error linear in the share: quartic, exact through its square root.
+    for true in (0.045, 0.055, 0.062):
+        assert best_share(shares, (shares - true) ** 4) == pytest.approx(true, abs=1e-9)
     assert best_share(shares, (shares - 0.4) ** 2) == 0.15
     assert best_share(shares, (shares + 0.1) ** 2) == 0.0
     assert best_share(shares, np.full(7, 3.0)) is None
@@ -108,6 +141,6 @@ def test_best_share_refines_inside_and_holds_the_edges() -> None:
 
 def test_shapes_are_checked() -> None:
     face, fast = _signals(8, seconds=10.0)
-    with pytest.raises(ValueError, match='fast must have'):
+    with pytest.raises(ValueError, match='fast_c must have'):
         fit_wire_and_share(face, fast[:, :2], face, np.ones(face.shape, bool),
                            wire_prior(SHAPE), RATE_HZ)

@@ -23,8 +23,8 @@ on the three plants of ``bench_estimators``); over their goal runs it took the R
 calibration's fitted contact times from 25.4 to 27.5 ms (medians), the data sheet's
 26.5. It is the prior and the upper bound of the share ``calibrate`` fits per array
 (:mod:`ted_array_driver.core.identification.fast_peltier_fit`): a module whose ceramic
-plates hold most of its heat passes less (~0.05). The safety gate keeps eq. 23's own face (with the estimate plus two
-sigmas): the fast part is the wire's input, fitted for it.
+plates hold most of its heat passes less (~0.05). The safety gate keeps eq. 23's own face
+(with the estimate plus two sigmas): the fast part is the wire's input, fitted for it.
 
 Gaps are eq. 23's: a segment INVALID there has no face, and its wire restarts at the face
 when readings return (:class:`.wire.WireStage`).

@@ -10,25 +10,32 @@ whose alumina plates hold most of its heat capacity much less (the ``plates`` pl
 ``calibrate`` fits one share per array, the module being the same under every segment:
 
 1. the wire stage (:func:`~.wire_fit.fit_wire`) is fitted with the prior share;
-2. the sum over the array of e^4 (the wire estimate against the reference) is evaluated at
-   SHARE_GRID_POINTS shares over [0, FAST_PELTIER_SHARE] in one pass, the wire as fitted,
-   and the minimum refined by a parabola through its neighbours (:func:`best_share`);
-3. while that moves the share by more than SHARE_TOLERANCE, the wire is refitted with the
-   new share and step 2 repeated on a finer grid around it, SHARE_ROUNDS times at most
-   (the contact time and the share trade off: both set how soon the wire follows a
-   reversal, so the wire fitted at one share pulls the next toward it).
+2. the sum over the array of e^4 (the wire estimate against the reference, on every
+   usable sample: the share moves the face through the whole of a transient, the latent
+   plateau after it included) is evaluated, the wire as fitted, at SHARE_GRID_POINTS
+   shares over [0, FAST_PELTIER_SHARE], then at LOCAL_POINTS within LOCAL_HALF_WIDTH of
+   the best; the minimum is the vertex of a parabola through the square roots of the
+   costs (e^4 grows with the fourth power of a share's error, its root with the square:
+   :func:`best_share`);
+3. while that moves the share by SHARE_TOLERANCE or more, the wire is refitted with the
+   new share and step 2's local pass repeated, SHARE_ROUNDS refits at most (the contact
+   time and the share trade off: both set how soon the wire follows a reversal, so the
+   wire fitted at one share pulls the next toward it); a last move below the tolerance is
+   taken with the wire kept, and after the last refit the share it was fitted at is kept.
 
 The upper bound is the prior, the even slab's: heavier faces only lower the share. On the
 sim's even-slab plants the excitation's e^4 keeps falling to ~0.2, where their goal runs
-are worse (maximum 2.4 -> 2.6, 3.1 -> 3.3 degC): the bound holds them at 0.15. A recording
-that cannot tell the shares apart (no Peltier work, no transients: every cost the same)
-keeps the prior. On data from the model itself the share is recovered within 2%
-(test/unit/test_fast_peltier_fit.py).
+are worse (maximum 2.4 -> 2.6, 3.1 -> 3.3 degC): the bound holds them at 0.15
+(:attr:`ShareFitMethod.BOUNDED`). A recording that cannot tell the shares apart (no
+Peltier work, no transients: every cost the same) keeps the prior
+(:attr:`ShareFitMethod.PRIOR`). On data from the model itself the share is recovered
+within 2%, next to the bound too (test/unit/test_fast_peltier_fit.py).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import IntEnum
 
 import numpy as np
 import numpy.typing as npt
@@ -36,20 +43,35 @@ import numpy.typing as npt
 from ted_array_driver.core.arrays import BoolArray, FloatArray
 from ted_array_driver.core.estimation.params import EstimatorParams
 from ted_array_driver.core.estimation.thermal import FAST_PELTIER_SHARE, fast_peltier_face
-from ted_array_driver.core.estimation.wire import WireParams, WireStage
-from ted_array_driver.core.identification.wire_fit import WireFit, fit_wire
+from ted_array_driver.core.estimation.wire import WireParams
+from ted_array_driver.core.identification.wire_fit import (
+    WireFit,
+    fit_wire,
+    grid_minimum,
+    stage_errors,
+    tiled_params,
+)
 
 #: Shares tried in the first pass, evenly over [0, FAST_PELTIER_SHARE].
 SHARE_GRID_POINTS = 7
-#: The later passes: LOCAL_POINTS shares within LOCAL_HALF_WIDTH of the last (in the bounds).
+#: The local passes: LOCAL_POINTS shares within LOCAL_HALF_WIDTH of the best (in the bounds).
 LOCAL_POINTS = 5
 LOCAL_HALF_WIDTH = 0.02
-#: A share that moves less than this ends the rounds (the move taken, the wire kept).
+#: A share that moves less than this ends the rounds.
 SHARE_TOLERANCE = 0.002
 #: Refits of the wire with a moved share, at most.
 SHARE_ROUNDS = 4
-#: Steps whose drives are built at once.
-_BLOCK = 256
+
+
+class ShareFitMethod(IntEnum):
+    """How the share was obtained."""
+
+    FITTED = 0
+    """The minimum inside the bounds."""
+    BOUNDED = 1
+    """Best at the upper bound FAST_PELTIER_SHARE (light junction faces) or at 0."""
+    PRIOR = 2
+    """The recording cannot tell the shares apart: the prior FAST_PELTIER_SHARE."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -57,20 +79,21 @@ class ShareFit:
     """Result of :func:`fit_wire_and_share`.
 
     Attributes:
-        wire: the wire stage's fit with ``share``.
-        share: the fitted share, 0..FAST_PELTIER_SHARE (the bound: the prior, also kept
-            where the recording cannot tell the shares apart).
+        wire: the wire stage's fit (with ``share``, or within SHARE_TOLERANCE of it).
+        share: the fitted share, 0..FAST_PELTIER_SHARE.
+        method: how.
         rounds: refits of the wire with a moved share (0: the prior's fit kept).
     """
 
     wire: WireFit
     share: float
+    method: ShareFitMethod
     rounds: int
 
 
 def fast_part(params: EstimatorParams, face_c: npt.ArrayLike,
               peltier_w: npt.ArrayLike) -> FloatArray:
-    """Return ``e_ss (Q - Q_lp)`` over a sequence (n, axes, segs): the drive per unit share.
+    """Return ``e_ss (Q - Q_lp)`` over a sequence (n, axes, segs), degC per unit share.
 
     The drive of :class:`FastPeltier` at a share s is ``face_c + s * fast_part`` (0 where the
     face is unknown).
@@ -80,78 +103,69 @@ def fast_part(params: EstimatorParams, face_c: npt.ArrayLike,
     return np.asarray(np.nan_to_num(fast, nan=0.0), dtype=np.float64)
 
 
-def share_costs(face_c: FloatArray, fast: FloatArray, reference_c: FloatArray,
+def share_costs(face_c: FloatArray, fast_c: FloatArray, reference_c: FloatArray,
                 usable: BoolArray, wire: WireParams, rate_hz: float,
                 shares: FloatArray) -> FloatArray:
-    """Return the sum of e^4 over the array at each share, (g,): one run of the wire stage.
+    """Return the sum of e^4 over the array at each share, degC^4, (g,): one stage run.
 
-    The stage runs ``g`` copies of the array stacked along the axes, copy k driven by
-    ``face_c + shares[k] * fast``; ``e`` is its temperature against ``reference_c`` where
-    ``usable`` (and both are finite).
+    Copy k of the array is driven by ``face_c + shares[k] * fast_c``; ``e`` is its
+    temperature against ``reference_c`` where ``usable`` (and both are finite).
     """
-    grid = int(shares.size)
-    n, axes, segs = face_c.shape
-    tiled = WireParams(*(np.tile(getattr(wire, name), (grid, 1)) for name in (
-        'contact_time_s', 'latent_temp_k', 'mf_c', 'ms_c', 'as_c', 'af_c')))
-    stage = WireStage(tiled, rate_hz)
-    scale = np.repeat(shares, axes)[None, :, None]
     use = usable & np.isfinite(face_c) & np.isfinite(reference_c)
-    temps = np.empty((_BLOCK, grid * axes, segs))
-    total = np.zeros(grid)
-    for start in range(0, n, _BLOCK):
-        stop = min(n, start + _BLOCK)
-        drives = np.tile(face_c[start:stop], (1, grid, 1)) + scale * np.tile(
-            fast[start:stop], (1, grid, 1))
-        for k in range(stop - start):
-            temps[k] = stage.step(drives[k]).temp_c
-        err = temps[:stop - start].reshape(-1, grid, axes, segs) - reference_c[start:stop, None]
-        err = np.where(use[start:stop, None], np.nan_to_num(err), 0.0)
-        err *= err
-        total += (err * err).sum(axis=(0, 2, 3))
-    return total
+    _, (sum4,), _ = stage_errors(tiled_params(wire, grid=shares.size), face_c, reference_c,
+                                 (use,), rate_hz, shares.size, fast=(fast_c, shares))
+    return np.asarray(sum4.sum(axis=(1, 2)), dtype=np.float64)
 
 
 def best_share(shares: FloatArray, costs: FloatArray) -> float | None:
-    """Return the share of least cost (a parabola's vertex inside the grid), None if flat."""
+    """Return the share of least cost (module docstring), None if the costs are all equal.
+
+    ``shares`` evenly spaced; costs sums of e^4.
+    """
     if not np.all(np.isfinite(costs)) or float(np.ptp(costs)) <= 1e-9 * float(np.max(costs)):
         return None
-    best = int(np.argmin(costs))
-    if best in (0, shares.size - 1):
-        return float(shares[best])
-    low, mid, high = costs[best - 1], costs[best], costs[best + 1]
-    step = float(shares[1] - shares[0])
-    curvature = low - 2.0 * mid + high
-    shift = 0.5 * step * (low - high) / curvature if curvature > 0.0 else 0.0
-    return float(shares[best]) + float(np.clip(shift, -step, step))
+    best, _ = grid_minimum(shares[:, None, None], np.sqrt(costs)[:, None, None])
+    return float(best[0, 0])
 
 
-def fit_wire_and_share(face_c: npt.ArrayLike, fast: npt.ArrayLike, reference_c: npt.ArrayLike,
-                       usable: npt.ArrayLike, prior: WireParams, rate_hz: float) -> ShareFit:
+def _local(share: float) -> FloatArray:
+    return np.linspace(max(0.0, share - LOCAL_HALF_WIDTH),
+                       min(FAST_PELTIER_SHARE, share + LOCAL_HALF_WIDTH), LOCAL_POINTS)
+
+
+def fit_wire_and_share(face_c: npt.ArrayLike, fast_c: npt.ArrayLike,
+                       reference_c: npt.ArrayLike, usable: npt.ArrayLike, prior: WireParams,
+                       rate_hz: float) -> ShareFit:
     """Fit the wire stage and the fast Peltier share together (module docstring).
 
-    ``face_c`` is eq. 23's face over the recording, ``fast`` its :func:`fast_part`, both
+    ``face_c`` is eq. 23's face over the recording, ``fast_c`` its :func:`fast_part`, both
     (n, axes, segs); the other arguments are :func:`~.wire_fit.fit_wire`'s.
     """
     face = np.asarray(face_c, dtype=np.float64)
-    part = np.asarray(fast, dtype=np.float64)
+    fast = np.asarray(fast_c, dtype=np.float64)
     ref = np.asarray(reference_c, dtype=np.float64)
     use = np.asarray(usable, dtype=bool)
-    if part.shape != face.shape:
-        raise ValueError(f'fast must have the shape of face_c {face.shape}, got {part.shape}')
-    grid = np.linspace(0.0, FAST_PELTIER_SHARE, SHARE_GRID_POINTS)
+    if fast.shape != face.shape:
+        raise ValueError(f'fast_c must have the shape of face_c {face.shape}, got {fast.shape}')
     share = FAST_PELTIER_SHARE
-    fit = fit_wire(face + share * part, ref, use, prior, rate_hz)   # checks the shapes
+    fit = fit_wire(face + share * fast, ref, use, prior, rate_hz)   # checks the shapes
+    coarse = np.linspace(0.0, FAST_PELTIER_SHARE, SHARE_GRID_POINTS)
+    guess = best_share(coarse, share_costs(face, fast, ref, use, fit.params, rate_hz, coarse))
+    if guess is None:
+        return ShareFit(fit, share, ShareFitMethod.PRIOR, 0)
     rounds = 0
     while True:
-        found = best_share(grid, share_costs(face, part, ref, use, fit.params, rate_hz, grid))
-        if found is None:
+        grid = _local(guess)
+        found = best_share(grid, share_costs(face, fast, ref, use, fit.params, rate_hz, grid))
+        found = guess if found is None else found
+        if abs(found - share) < SHARE_TOLERANCE:
+            share = found
             break
-        if abs(found - share) < SHARE_TOLERANCE or rounds == SHARE_ROUNDS:
-            share = found                       # a last small move, the wire kept
+        if rounds == SHARE_ROUNDS:
             break
-        share = found
-        fit = fit_wire(face + share * part, ref, use, prior, rate_hz)
+        share = guess = found
+        fit = fit_wire(face + share * fast, ref, use, prior, rate_hz)
         rounds += 1
-        grid = np.linspace(max(0.0, share - LOCAL_HALF_WIDTH),
-                           min(FAST_PELTIER_SHARE, share + LOCAL_HALF_WIDTH), LOCAL_POINTS)
-    return ShareFit(fit, float(share), rounds)
+    edge = share <= 0.0 or share >= FAST_PELTIER_SHARE
+    return ShareFit(fit, float(share), ShareFitMethod.BOUNDED if edge else ShareFitMethod.FITTED,
+                    rounds)

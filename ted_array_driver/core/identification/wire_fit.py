@@ -110,16 +110,19 @@ class WireFit:
     fast_samples: CountArray
 
 
-def _errors(params: WireParams, face_c: FloatArray, reference_c: FloatArray,
-            masks: tuple[BoolArray, ...], rate_hz: float, grid: int = 1,
-            ) -> tuple[FloatArray, list[FloatArray], FloatArray]:
+def stage_errors(params: WireParams, face_c: FloatArray, reference_c: FloatArray,
+                 masks: tuple[BoolArray, ...], rate_hz: float, grid: int = 1,
+                 fast: tuple[FloatArray, FloatArray] | None = None,
+                 ) -> tuple[FloatArray, list[FloatArray], FloatArray]:
     """Run the stage; return per segment three sums of the error against the reference.
 
-    ``params`` holds ``grid`` copies of the array stacked along the axes (:func:`_tiled`),
-    all driven by the same face; ``face_c``, ``reference_c`` and the masks are (n, axes,
-    segs). Returns, each (grid, axes, segs): the sum of e^2 over ``masks[0]``, the sum of
-    e^4 over each mask, the max |e| over ``masks[0]``. The stage runs step by step; the
-    errors are summed a block of steps at a time.
+    ``params`` holds ``grid`` copies of the array stacked along the axes
+    (:func:`tiled_params`), all driven by the same face, or with ``fast = (fast_c,
+    shares)`` copy k by ``face_c + shares[k] * fast_c`` (the Peltier work's fast part per
+    unit share, degC: :mod:`.fast_peltier_fit`); ``face_c``, ``reference_c`` and the masks
+    are (n, axes, segs). Returns, each (grid, axes, segs): the sum of e^2 over ``masks[0]``,
+    the sum of e^4 over each mask, the max |e| over ``masks[0]``, degC to those powers. The
+    stage runs step by step; the errors are summed a block of steps at a time.
     """
     stage = WireStage(params, rate_hz)
     n, axes, segs = face_c.shape
@@ -130,6 +133,10 @@ def _errors(params: WireParams, face_c: FloatArray, reference_c: FloatArray,
     for start in range(0, n, _BLOCK):
         stop = min(n, start + _BLOCK)
         faces = np.tile(face_c[start:stop], (1, grid, 1))
+        if fast is not None:
+            fast_c, shares = fast
+            faces += np.repeat(shares, axes)[None, :, None] * np.tile(fast_c[start:stop],
+                                                                      (1, grid, 1))
         for k in range(stop - start):
             temps[k] = stage.step(faces[k]).temp_c
         err = temps[:stop - start].reshape(-1, grid, axes, segs) - reference_c[start:stop, None]
@@ -144,16 +151,20 @@ def _errors(params: WireParams, face_c: FloatArray, reference_c: FloatArray,
     return sum2, sum4, worst
 
 
-def _tiled(prior: WireParams, log_factors: FloatArray | None = None,
-           heat_c: FloatArray | None = None, cool_c: FloatArray | None = None) -> WireParams:
+def tiled_params(prior: WireParams, log_factors: FloatArray | None = None,
+                 heat_c: FloatArray | None = None, cool_c: FloatArray | None = None,
+                 grid: int | None = None) -> WireParams:
     """Stack one copy of the parameters per grid point along the axes, (g * axes, segs).
 
     Each change is (g, axes, segs): the contact times times exp(log_factors), the heating
     branch (As, Af) shifted by heat_c, the cooling branch (Mf, Ms) by cool_c; None: as the
-    prior's.
+    prior's. Without a change, ``grid`` copies of the prior.
     """
-    change = next(c for c in (log_factors, heat_c, cool_c) if c is not None)
-    grid = change.shape[0]
+    change = next((c for c in (log_factors, heat_c, cool_c) if c is not None), None)
+    if change is not None:
+        grid = change.shape[0]
+    elif grid is None:
+        raise ValueError('tiled_params needs a change or a grid size')
 
     def stack(values: FloatArray, by: FloatArray | None, scale: bool = False) -> FloatArray:
         if by is None:
@@ -170,17 +181,18 @@ def _tiled(prior: WireParams, log_factors: FloatArray | None = None,
 def _cost(tiled: WireParams, grid: int, face: FloatArray, ref: FloatArray,
           masks: tuple[BoolArray, ...], rate_hz: float) -> list[FloatArray]:
     """Return the sum of e^4 per mask and segment at each grid point, (g, axes, segs)."""
-    _, sums, _ = _errors(tiled, face, ref, masks, rate_hz, grid)
+    _, sums, _ = stage_errors(tiled, face, ref, masks, rate_hz, grid)
     return sums
 
 
-def _best(log_factors: FloatArray, cost: FloatArray) -> tuple[FloatArray, BoolArray]:
+def grid_minimum(points: FloatArray, cost: FloatArray) -> tuple[FloatArray, BoolArray]:
     """Return each segment's minimum and whether it lies on the grid's edge.
 
-    Inside, the vertex of a parabola through the best point and its neighbours; on the
-    edge, the edge itself.
+    ``points`` and ``cost`` are (g, axes, segs), the grid evenly spaced along its first
+    axis. Inside, the vertex of a parabola through the best point and its neighbours; on
+    the edge, the edge itself.
     """
-    grid = log_factors.shape[0]
+    grid = points.shape[0]
     best = np.argmin(cost, axis=0)
     inner = np.clip(best, 1, grid - 2)
 
@@ -188,13 +200,13 @@ def _best(log_factors: FloatArray, cost: FloatArray) -> tuple[FloatArray, BoolAr
         return np.asarray(np.take_along_axis(values, index[None], 0)[0], dtype=np.float64)
 
     c_lo, c_mid, c_hi = (at(inner + d, cost) for d in (-1, 0, 1))
-    step = at(inner + 1, log_factors) - at(inner, log_factors)
+    step = at(inner + 1, points) - at(inner, points)
     curvature = c_lo - 2.0 * c_mid + c_hi
     with np.errstate(invalid='ignore', divide='ignore'):
         shift = np.where(curvature > 0.0, 0.5 * step * (c_lo - c_hi) / curvature, 0.0)
     edge = (best == 0) | (best == grid - 1)
-    refined = at(inner, log_factors) + np.clip(shift, -step, step)
-    return np.where(edge, at(best, log_factors), refined), edge
+    refined = at(inner, points) + np.clip(shift, -step, step)
+    return np.where(edge, at(best, points), refined), edge
 
 
 def _shifted(prior: WireParams, log_tau: FloatArray, heat_c: FloatArray,
@@ -219,11 +231,28 @@ def _fit_shifts(params: WireParams, heat_c: FloatArray, cool_c: FloatArray,
     cool_grid = np.concatenate([np.broadcast_to(cool_c, offsets.shape), offsets])
     rising = np.zeros_like(use)
     rising[1:] = ref[1:] > ref[:-1]
-    heat_cost, cool_cost = _cost(_tiled(params, heat_c=heat_grid, cool_c=cool_grid),
+    heat_cost, cool_cost = _cost(tiled_params(params, heat_c=heat_grid, cool_c=cool_grid),
                                  2 * grid, face, ref, (use & rising, use & ~rising), rate_hz)
-    heat, _ = _best(offsets, heat_cost[:grid])
-    cool, _ = _best(offsets, cool_cost[grid:])
+    heat, _ = grid_minimum(offsets, heat_cost[:grid])
+    cool, _ = grid_minimum(offsets, cool_cost[grid:])
     return heat, cool
+
+
+def transients(reference_c: FloatArray, use: BoolArray,
+               rate_hz: float) -> tuple[BoolArray, BoolArray]:
+    """Return the fast samples and the transients of a recording (module docstring).
+
+    ``fast`` (n - 1, axes, segs): the reference moved faster than FAST_RATE_K_PER_S between
+    two usable samples; ``transient`` (n, axes, segs): usable samples up to
+    TRANSIENT_WINDOW_S after a fast one.
+    """
+    with np.errstate(invalid='ignore'):
+        moving = np.abs(np.diff(reference_c, axis=0)) * rate_hz > FAST_RATE_K_PER_S
+    fast = moving & use[1:] & use[:-1]
+    transient = np.zeros_like(use)
+    for lag in range(1, max(1, round(TRANSIENT_WINDOW_S * rate_hz)) + 1):
+        transient[lag:] |= fast[:fast.shape[0] - lag + 1]
+    return fast, use & transient
 
 
 def fit_wire(face_c: npt.ArrayLike, reference_c: npt.ArrayLike, usable: npt.ArrayLike,
@@ -250,13 +279,7 @@ def fit_wire(face_c: npt.ArrayLike, reference_c: npt.ArrayLike, usable: npt.Arra
     if use.shape != face.shape:
         raise ValueError(f'usable must have shape {face.shape}, got {use.shape}')
     use = use & np.isfinite(face) & np.isfinite(ref)
-    with np.errstate(invalid='ignore'):
-        moving = np.abs(np.diff(ref, axis=0)) * rate_hz > FAST_RATE_K_PER_S
-    fast = moving & use[1:] & use[:-1]
-    transient = np.zeros_like(use)
-    for lag in range(1, max(1, round(TRANSIENT_WINDOW_S * rate_hz)) + 1):
-        transient[lag:] |= fast[:fast.shape[0] - lag + 1]
-    weighted = use & transient
+    fast, weighted = transients(ref, use, rate_hz)
     # The contact time over its range (on the transients), then the branches' shifts over
     # theirs (on every sample: a branch shows in its latent plateau), then ROUNDS more of
     # both, the contact time on a finer grid around its best (they trade off: a wire that
@@ -264,16 +287,16 @@ def fit_wire(face_c: npt.ArrayLike, reference_c: npt.ArrayLike, usable: npt.Arra
     zero = np.zeros((axes, segs))
     coarse = np.broadcast_to(np.log(GRID_FACTORS)[:, None, None],
                              (GRID_FACTORS.size, axes, segs))
-    (cost,) = _cost(_tiled(prior, coarse), coarse.shape[0], face, ref, (weighted,), rate_hz)
-    log_tau, edge = _best(coarse, cost)
+    (cost,) = _cost(tiled_params(prior, coarse), coarse.shape[0], face, ref, (weighted,), rate_hz)
+    log_tau, edge = grid_minimum(coarse, cost)
     heat_c, cool_c = _fit_shifts(_shifted(prior, log_tau, zero, zero), zero, zero, face, ref,
                                  use, rate_hz)
     step = float(np.log(GRID_FACTORS[1] / GRID_FACTORS[0]))
     for _ in range(ROUNDS):
         fine = log_tau[None] + np.linspace(-step, step, FINE_POINTS)[:, None, None]
-        (cost,) = _cost(_tiled(_shifted(prior, zero, heat_c, cool_c), fine), FINE_POINTS, face,
-                        ref, (weighted,), rate_hz)
-        refined, _ = _best(fine, cost)
+        (cost,) = _cost(tiled_params(_shifted(prior, zero, heat_c, cool_c), fine), FINE_POINTS,
+                        face, ref, (weighted,), rate_hz)
+        refined, _ = grid_minimum(fine, cost)
         log_tau = np.where(edge, log_tau, np.clip(refined, coarse[0], coarse[-1]))
         heat_c, cool_c = _fit_shifts(_shifted(prior, log_tau, zero, zero), heat_c, cool_c,
                                      face, ref, use, rate_hz)
@@ -289,8 +312,8 @@ def fit_wire(face_c: npt.ArrayLike, reference_c: npt.ArrayLike, usable: npt.Arra
     params = _shifted(prior, np.where(weak, 0.0, log_tau), heat_c, cool_c)
     count = np.maximum(use.sum(axis=0), 1)
     nothing = ~use.any(axis=0)
-    sum2, _, worst = (x[0] for x in _errors(params, face, ref, (use,), rate_hz))
-    prior2, _, prior_worst = (x[0] for x in _errors(prior, face, ref, (use,), rate_hz))
+    sum2, _, worst = (x[0] for x in stage_errors(params, face, ref, (use,), rate_hz))
+    prior2, _, prior_worst = (x[0] for x in stage_errors(prior, face, ref, (use,), rate_hz))
 
     def rms(total: FloatArray) -> FloatArray:
         return np.where(nothing, np.nan, np.sqrt(total / count))
