@@ -301,7 +301,8 @@ def _fit_lines(calibration: Calibration, fallback: Sequence[str]) -> list[str]:
         tau_ms = 1e3 * wire.contact_time_s
         share = wire.fast_peltier_share
         how = ('its upper bound, light junction faces, or the prior if the recording cannot '
-               'tell' if share == FAST_PELTIER_SHARE else 'fitted')
+               'tell' if share == FAST_PELTIER_SHARE else 'its lower bound' if share == 0.0
+               else 'fitted')
         lines.append(f'wire contact time (estimator thermal; {share:.3g} of the Peltier work at '
                      f'once, {how}): {tau_ms.min():.1f}..{tau_ms.max():.1f} ms, ' + ', '.join(
                          f'{m.name.lower()} {c}' for m, c in counts.items() if c)

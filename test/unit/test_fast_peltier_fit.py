@@ -71,26 +71,32 @@ def test_a_share_10_percent_off_is_visibly_worse_than_the_fitted_one() -> None:
     grid = np.array([fit.share, 0.9 * fit.share, 1.1 * fit.share])
     fitted, low, high = share_costs(face, fast, reference, np.ones(face.shape, bool),
                                     fit.wire.params, RATE_HZ, grid)
-    print(f'\nsum of e^4: fitted {fitted:.3g}, 10% low {low:.3g}, 10% high {high:.3g}')
     assert min(low, high) > 3.0 * fitted > 0.0
 
 
 def test_after_the_last_refit_the_share_stays_the_one_the_wire_was_fitted_at(
         monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(fast_peltier_fit, 'SHARE_ROUNDS', 1)
-    fitted = []
-    real = fast_peltier_fit.fit_wire
+    drives, fits, found = [], [], []
+    real_fit, real_best = fast_peltier_fit.fit_wire, fast_peltier_fit.best_share
 
-    def spy(face, *args):
-        fitted.append(face)
-        return real(face, *args)
+    def fit_spy(face, *args):
+        drives.append(face)
+        fits.append(real_fit(face, *args))
+        return fits[-1]
 
-    monkeypatch.setattr(fast_peltier_fit, 'fit_wire', spy)
+    def best_spy(*args):
+        found.append(real_best(*args))
+        return found[-1]
+
+    monkeypatch.setattr(fast_peltier_fit, 'fit_wire', fit_spy)
+    monkeypatch.setattr(fast_peltier_fit, 'best_share', best_spy)
     fit, _, face, fast, _ = _fit(0.05)
-    assert fit.rounds == 1 and len(fitted) == 2
-    # The wire returned is the one fitted last, at the share returned.
-    np.testing.assert_allclose(fitted[-1], face + fit.share * fast)
-    assert fit.share != fast_peltier_fit.FAST_PELTIER_SHARE
+    assert fit.rounds == 1 and len(fits) == 2
+    assert abs(found[-1] - fit.share) > 0.002         # the cap stopped a move ...
+    # ... and the wire returned is the one fitted last, at the share returned.
+    assert fit.wire is fits[-1]
+    np.testing.assert_allclose(drives[-1], face + fit.share * fast)
 
 
 def test_a_share_above_the_light_faces_is_held_at_the_bound() -> None:
@@ -112,6 +118,19 @@ def test_without_peltier_work_the_prior_share_is_kept() -> None:
     assert fit.share == FAST_PELTIER_SHARE and fit.rounds == 0
     assert fit.method == ShareFitMethod.PRIOR
     np.testing.assert_allclose(fit.wire.params.contact_time_s, truth.contact_time_s, rtol=0.02)
+
+
+def test_an_almost_flat_cost_keeps_the_prior() -> None:
+    # A fast part of noise, a reference with a thermocouple's noise: nothing to fit.
+    face, _ = _signals(9)
+    rng = np.random.default_rng(10)
+    fast = 1e-4 * rng.standard_normal(face.shape)
+    reference, _ = simulate_wire(_truth(11), face, RATE_HZ)
+    reference = reference + 0.3 * rng.standard_normal(face.shape)
+    fit = fit_wire_and_share(face, fast, reference, np.ones(face.shape, bool),
+                             wire_prior(SHAPE), RATE_HZ)
+    assert fit.method == ShareFitMethod.PRIOR
+    assert fit.share == FAST_PELTIER_SHARE and fit.rounds == 0
 
 
 def test_the_fast_part_is_the_drivers_per_unit_of_share() -> None:
@@ -136,7 +155,10 @@ def test_best_share_refines_inside_and_holds_the_edges() -> None:
     assert best_share(shares, (shares - 0.4) ** 2) == 0.15
     assert best_share(shares, (shares + 0.1) ** 2) == 0.0
     assert best_share(shares, np.full(7, 3.0)) is None
+    assert best_share(shares, 3.0 + 1e-6 * shares) is None       # flat within FLAT_COST
     assert best_share(shares, np.full(7, np.nan)) is None
+    with pytest.raises(ValueError, match='3 or more'):
+        best_share(shares[:2], np.ones(2))
 
 
 def test_shapes_are_checked() -> None:

@@ -17,19 +17,20 @@ whose alumina plates hold most of its heat capacity much less (the ``plates`` pl
    the best; the minimum is the vertex of a parabola through the square roots of the
    costs (e^4 grows with the fourth power of a share's error, its root with the square:
    :func:`best_share`);
-3. while that moves the share by SHARE_TOLERANCE or more, the wire is refitted with the
-   new share and step 2's local pass repeated, SHARE_ROUNDS refits at most (the contact
-   time and the share trade off: both set how soon the wire follows a reversal, so the
-   wire fitted at one share pulls the next toward it); a last move below the tolerance is
-   taken with the wire kept, and after the last refit the share it was fitted at is kept.
+3. while that moves the share by SHARE_TOLERANCE of itself or more, the wire is refitted
+   with the new share and step 2's local pass repeated, SHARE_ROUNDS refits at most (the
+   contact time and the share trade off: both set how soon the wire follows a reversal,
+   so the wire fitted at one share pulls the next toward it); a last move below the
+   tolerance is taken with the wire kept, and after the last refit the share it was
+   fitted at is kept.
 
 The upper bound is the prior, the even slab's: heavier faces only lower the share. On the
 sim's even-slab plants the excitation's e^4 keeps falling to ~0.2, where their goal runs
 are worse (maximum 2.4 -> 2.6, 3.1 -> 3.3 degC): the bound holds them at 0.15
 (:attr:`ShareFitMethod.BOUNDED`). A recording that cannot tell the shares apart (no
-Peltier work, no transients: every cost the same) keeps the prior
-(:attr:`ShareFitMethod.PRIOR`). On data from the model itself the share is recovered
-within 2%, next to the bound too (test/unit/test_fast_peltier_fit.py).
+Peltier work to speak of: the costs over the coarse grid within FLAT_COST of each other)
+keeps the prior (:attr:`ShareFitMethod.PRIOR`). On data from the model itself the share is
+recovered within 2%, next to the bound too (test/unit/test_fast_peltier_fit.py).
 """
 
 from __future__ import annotations
@@ -57,8 +58,13 @@ SHARE_GRID_POINTS = 7
 #: The local passes: LOCAL_POINTS shares within LOCAL_HALF_WIDTH of the best (in the bounds).
 LOCAL_POINTS = 5
 LOCAL_HALF_WIDTH = 0.02
-#: A share that moves less than this ends the rounds.
-SHARE_TOLERANCE = 0.002
+#: A share that moves less than this share of itself (or than SHARE_TOLERANCE_MIN) ends the
+#: rounds.
+SHARE_TOLERANCE = 0.01
+SHARE_TOLERANCE_MIN = 0.0005
+#: Costs whose spread over the coarse grid is below this share of the largest cannot tell the
+#: shares apart.
+FLAT_COST = 1e-3
 #: Refits of the wire with a moved share, at most.
 SHARE_ROUNDS = 4
 
@@ -79,7 +85,7 @@ class ShareFit:
     """Result of :func:`fit_wire_and_share`.
 
     Attributes:
-        wire: the wire stage's fit (with ``share``, or within SHARE_TOLERANCE of it).
+        wire: the wire stage's fit (with ``share``, or within the tolerance of it).
         share: the fitted share, 0..FAST_PELTIER_SHARE.
         method: how.
         rounds: refits of the wire with a moved share (0: the prior's fit kept).
@@ -118,11 +124,16 @@ def share_costs(face_c: FloatArray, fast_c: FloatArray, reference_c: FloatArray,
 
 
 def best_share(shares: FloatArray, costs: FloatArray) -> float | None:
-    """Return the share of least cost (module docstring), None if the costs are all equal.
+    """Return the share of least cost (module docstring), None if the costs cannot tell.
 
-    ``shares`` evenly spaced; costs sums of e^4.
+    ``shares`` evenly spaced, at least 3; ``costs`` sums of e^4. None: a cost not finite, or
+    their spread below FLAT_COST of the largest.
     """
-    if not np.all(np.isfinite(costs)) or float(np.ptp(costs)) <= 1e-9 * float(np.max(costs)):
+    if shares.size < 3 or costs.shape != shares.shape:
+        raise ValueError(f'best_share needs 3 or more shares and a cost each, got '
+                         f'{shares.size} and {costs.shape}')
+    if not np.all(np.isfinite(costs)) or float(np.ptp(costs)) <= FLAT_COST * float(
+            np.max(costs)):
         return None
     best, _ = grid_minimum(shares[:, None, None], np.sqrt(costs)[:, None, None])
     return float(best[0, 0])
@@ -158,7 +169,7 @@ def fit_wire_and_share(face_c: npt.ArrayLike, fast_c: npt.ArrayLike,
         grid = _local(guess)
         found = best_share(grid, share_costs(face, fast, ref, use, fit.params, rate_hz, grid))
         found = guess if found is None else found
-        if abs(found - share) < SHARE_TOLERANCE:
+        if abs(found - share) < max(SHARE_TOLERANCE * share, SHARE_TOLERANCE_MIN):
             share = found
             break
         if rounds == SHARE_ROUNDS:

@@ -162,6 +162,8 @@ def tiled_params(prior: WireParams, log_factors: FloatArray | None = None,
     """
     change = next((c for c in (log_factors, heat_c, cool_c) if c is not None), None)
     if change is not None:
+        if grid is not None and grid != change.shape[0]:
+            raise ValueError(f'grid {grid} for changes of {change.shape[0]} points')
         grid = change.shape[0]
     elif grid is None:
         raise ValueError('tiled_params needs a change or a grid size')
@@ -238,7 +240,7 @@ def _fit_shifts(params: WireParams, heat_c: FloatArray, cool_c: FloatArray,
     return heat, cool
 
 
-def transients(reference_c: FloatArray, use: BoolArray,
+def _transients(reference_c: FloatArray, use: BoolArray,
                rate_hz: float) -> tuple[BoolArray, BoolArray]:
     """Return the fast samples and the transients of a recording (module docstring).
 
@@ -279,7 +281,7 @@ def fit_wire(face_c: npt.ArrayLike, reference_c: npt.ArrayLike, usable: npt.Arra
     if use.shape != face.shape:
         raise ValueError(f'usable must have shape {face.shape}, got {use.shape}')
     use = use & np.isfinite(face) & np.isfinite(ref)
-    fast, weighted = transients(ref, use, rate_hz)
+    fast, weighted = _transients(ref, use, rate_hz)
     # The contact time over its range (on the transients), then the branches' shifts over
     # theirs (on every sample: a branch shows in its latent plateau), then ROUNDS more of
     # both, the contact time on a finer grid around its best (they trade off: a wire that
