@@ -102,7 +102,13 @@ def test_enable_false_zeroes_every_duty_and_true_resumes(hand) -> None:
     state = hand.wait_for(lambda s: not s.enabled)
     assert not any(state.duty)
     hand.wait_for(lambda s: all(b == ArrayState.BOARD_DISABLED for b in s.board_status))
-    assert not hand.sim.sim.firmware.applied_duty.any()
+    # A board reports DISABLED from the enable frame on, but the PWM period under way when
+    # the frame came keeps its duty: the next one starts at 0, and the duty stays there.
+    firmware = hand.sim.sim.firmware
+    hand.wait_for(lambda s: not firmware.applied_duty.any())
+    seen = len(hand.states)
+    hand.wait_for(lambda s: len(hand.states) >= seen + 5)
+    assert not firmware.applied_duty.any()
     assert wait_future(client.call_async(SetBool.Request(data=True))).success
     hand.wait_for(lambda s: s.enabled and any(d > 0 for d in s.duty))
 
