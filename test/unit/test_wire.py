@@ -14,6 +14,7 @@ from ted_array_driver.core.estimation.wire import (
     prior_contact_time_s,
     project_into_loop,
     simulate_wire,
+    window_lag_s,
     wire_prior,
 )
 from ted_array_driver.core.geometry import ArrayShape
@@ -37,13 +38,30 @@ def test_prior_is_the_data_sheet_wire_on_paste() -> None:
     assert wire_prior(SHAPE).shape == SHAPE.shape
 
 
-def test_without_latent_heat_a_step_is_the_exact_first_order_lag() -> None:
+def test_without_latent_heat_a_linear_face_gives_the_exact_first_order_lag() -> None:
+    # The first-order hold: a face linear over the steps, the wire started on it, is the
+    # continuous lag's exact response, T = f - s tau (1 - exp(-t / tau)).
     params = _params(tau_s=0.04, latent_k=0.0)
-    face = np.concatenate([np.full((1, *SHAPE.shape), 20.0), np.full((10, *SHAPE.shape), 30.0)])
-    temp, _ = simulate_wire(params, face, RATE_HZ)
-    k = np.arange(10)
-    expected = 30.0 - 10.0 * np.exp(-(k + 1) / (RATE_HZ * 0.04))
-    np.testing.assert_allclose(temp[1:, 0, 0], expected, rtol=1e-12)
+    slope, t = 100.0, np.arange(12) / RATE_HZ
+    face = np.broadcast_to((20.0 + slope * t)[:, None, None], (12, *SHAPE.shape))
+    temp, _ = simulate_wire(params, face, RATE_HZ, face_lag_s=0.0)
+    expected = 20.0 + slope * t - slope * 0.04 * (1.0 - np.exp(-t / 0.04))
+    np.testing.assert_allclose(temp[:, 0, 0], expected, rtol=1e-12)
+
+
+def test_the_window_means_lag_is_made_up_by_extrapolation() -> None:
+    # Window means of a ramp read it 7.5 ms late at 50 Hz; the wire, once settled, lags the
+    # ramp by s tau as the continuous wire does, not by s (tau + 7.5 ms).
+    assert window_lag_s(RATE_HZ) == pytest.approx(0.0075) and window_lag_s(200.0) == 0.0
+    params = _params(tau_s=0.04, latent_k=0.0)
+    slope, t = 100.0, np.arange(40) / RATE_HZ
+    means = np.broadcast_to((20.0 + slope * (t - 0.0075))[:, None, None], (40, *SHAPE.shape))
+    temp, _ = simulate_wire(params, means, RATE_HZ)
+    assert temp[-1, 0, 0] == pytest.approx(20.0 + slope * (t[-1] - 0.04), abs=1e-5)
+    late, _ = simulate_wire(params, means, RATE_HZ, face_lag_s=0.0)
+    assert late[-1, 0, 0] == pytest.approx(temp[-1, 0, 0] - slope * 0.0075, abs=1e-5)
+    with pytest.raises(ValueError, match='face_lag_s'):
+        WireStage(params, RATE_HZ, face_lag_s=0.02)
 
 
 def test_latent_heat_holds_the_wire_on_its_plateau() -> None:

@@ -11,14 +11,27 @@ state, an enthalpy per segment, driven by the face estimate::
     tau = C_w / G                       (contact_time_s, s)
     H = T_w + (L / c_p) xi              (enthalpy over C_w, degC; latent_temp_k = L / c_p)
 
-stepped at the estimation rate with the face held over the step: the sensible update
-``T* = a T_w + (1 - a) T_face``, ``a = exp(-dt / tau)``, exact outside the band, comes first,
-then the enthalpy ``H = T* + (L / c_p) xi`` is shared between temperature and fraction on the
-hysteresis loop. On a latent plateau that split relaxes faster than the plateau's own time
-constant (tau (1 + L / (c_p (Af - As)))), more so the longer the step: at 50 Hz a wire
-stepped from 60 to 90 degC reads 81.6 degC after 0.1 s, 85.4 at 200 Hz. The contact time
-fitted at a rate absorbs it there (identification.wire_fit): calibrate at the rate
-the driver runs.
+stepped at the estimation rate with the face linear over the step (a first-order hold): the
+sensible update ``T* = a T_w + (1 - a) F_t + c (F_t - F_t-1)``, ``a = exp(-dt / tau)``,
+``c = a - (1 - a) tau / dt``, exact outside the band for a face linear between the step's
+ends, comes first, then the enthalpy ``H = T* + (L / c_p) xi`` is shared between temperature
+and fraction on the hysteresis loop. On a latent plateau that split relaxes more slowly than
+the plateau's own time constant (tau (1 + L / (c_p (Af - As)))), more so the longer the
+step: at 50 Hz a wire stepped from 60 to 90 degC reads 81.3 degC after 0.1 s, 84.9 at
+200 Hz, 86.0 exactly. The sim splits the same way at its 5 ms period, and against its truth
+the split at 50 Hz does better than the exact plateau (maximum error 2.2 against 5.0 degC
+on the default plant, replayed): the contact time fitted at a rate absorbs the rest
+(identification.wire_fit), so calibrate at the rate the driver runs.
+
+The face estimate is a window mean: eq. 23 runs on the mean V_S of the window's 200 Hz
+samples (:mod:`.decimation`), which reads the face at the window's centre, ``face_lag_s``
+= (1 / rate - 1 / 200 Hz) / 2 before the step's end (7.5 ms at 50 Hz, 0 at 200 Hz). So the
+face at the step's end is extrapolated from the last two estimates,
+``F_t = f_t + (face_lag_s / dt) (f_t - f_t-1)``, before the hold. Until 2026-12 the stage
+held the last estimate over the step, which hides the window's lag in the hold (the wire
+leads a ramping face by ~half a step): its fitted contact times sat off the data sheet's
+and its maximum error was higher (README, Estimation, has the figures).
+
 The loop has linear major branches (heating ``xi = (T - As) / (Af - As)``, cooling
 ``xi = (T - Mf) / (Ms - Mf)``): the fraction rises only on the heating branch, falls only on
 the cooling branch and stays put inside the loop, so on a branch the wire sits on a latent
@@ -42,7 +55,7 @@ import numpy.typing as npt
 
 from ted_array_driver.core.arrays import BoolArray, FloatArray
 from ted_array_driver.core.errors import CalibrationError
-from ted_array_driver.core.geometry import DEFAULT_SHAPE, ArrayShape
+from ted_array_driver.core.geometry import DEFAULT_SHAPE, SAMPLE_RATE_HZ, ArrayShape
 
 # The prior, from data (docs/physical_parameters.md has each value's source):
 #: Flexinol 0.010" (0.25 mm) NiTi wire: density, kg/m^3, and specific heat, J/(kg K).
@@ -157,6 +170,15 @@ def wire_prior(shape: ArrayShape = DEFAULT_SHAPE,
         NITI_LATENT_HEAT_J_PER_KG / NITI_SPECIFIC_HEAT_J_PER_KG_K), mf, ms, as_, af)
 
 
+def window_lag_s(rate_hz: float) -> float:
+    """Return how long before a step's end its window-mean face reads, s (module docstring).
+
+    The mean of the window's 200 Hz samples, the last at the step's end, reads the face at
+    the window's centre: (1 / rate_hz - 1 / 200 Hz) / 2, 0 at 200 Hz and above.
+    """
+    return max(0.0, 0.5 * (1.0 / rate_hz - 1.0 / SAMPLE_RATE_HZ))
+
+
 def project_into_loop(temp_c: FloatArray, fraction: FloatArray,
                       params: WireParams) -> FloatArray:
     """Return ``fraction`` clipped between the major branches at ``temp_c`` (a valid state)."""
@@ -185,15 +207,24 @@ class WireStage:
     with the last fraction it had (martensite before the first) projected into the loop.
     """
 
-    def __init__(self, params: WireParams, rate_hz: float) -> None:
+    def __init__(self, params: WireParams, rate_hz: float,
+                 face_lag_s: float | None = None) -> None:
         if not (math.isfinite(rate_hz) and rate_hz > 0.0):
             raise ValueError(f'rate_hz must be finite and > 0, got {rate_hz!r}')
         self.rate_hz = float(rate_hz)
+        if face_lag_s is None:
+            face_lag_s = window_lag_s(rate_hz)
+        if not (math.isfinite(face_lag_s) and 0.0 <= face_lag_s < 1.0 / rate_hz):
+            raise ValueError(f'face_lag_s must be in [0, 1 / rate_hz), got {face_lag_s!r}')
+        self.face_lag_s = float(face_lag_s)
+        self._lead = self.face_lag_s * self.rate_hz
         shape = params.shape
         self._set_coefficients(params)
         self._all_known = False
         self._ones = np.ones(shape[0] * shape[1])  # finite test: a dot product (np.sum: 5 us)
         self._buffers = tuple(np.empty(shape) for _ in range(3))
+        self._last_face = np.full(shape, math.nan)     # f_t-1, the last face estimate
+        self._last_end = np.full(shape, math.nan)      # F_t-1, the face at the last step's end
         self._temp = np.full(shape, math.nan)
         self._fraction = np.zeros(shape)
         self._out_temp = np.full(shape, math.nan)
@@ -208,6 +239,7 @@ class WireStage:
         self.params = p = params
         self._a = np.exp(-1.0 / (self.rate_hz * p.contact_time_s))
         self._gain = 1.0 - self._a
+        self._ramp = self._a - self._gain * (self.rate_hz * p.contact_time_s)
         self._heat_rate = 1.0 / (p.af_c - p.as_c + p.latent_temp_k)
         self._cool_rate = 1.0 / (p.ms_c - p.mf_c + p.latent_temp_k)
 
@@ -257,9 +289,17 @@ class WireStage:
         p = self.params
         temp, xi = self._temp, self._fraction
         enthalpy, rising, falling = self._buffers
-        np.subtract(face_c, temp, out=enthalpy)
+        np.subtract(face_c, self._last_face, out=rising)
+        np.copyto(self._last_face, face_c)
+        rising *= self._lead
+        rising += face_c                                  # F_t, the face at the step's end
+        np.subtract(rising, self._last_end, out=falling)
+        np.copyto(self._last_end, rising)
+        falling *= self._ramp
+        np.subtract(rising, temp, out=enthalpy)
         enthalpy *= self._gain
-        enthalpy += temp                                  # the sensible update T*
+        enthalpy += temp
+        enthalpy += falling                               # the sensible update T*
         np.multiply(p.latent_temp_k, xi, out=rising)
         enthalpy += rising                                # H = T* + (L / c_p) xi
         np.subtract(enthalpy, p.as_c, out=rising)
@@ -285,7 +325,13 @@ class WireStage:
             projected = project_into_loop(np.where(start, face_c, 0.0), self._fraction, p)
             np.copyto(self._fraction, projected, where=start)
         with np.errstate(invalid='ignore'):
-            sensible = np.where(start, temp, self._a * temp + (1.0 - self._a) * face_c)
+            end = np.where(start, face_c, face_c + self._lead * (face_c - self._last_face))
+            ramp = np.where(start, 0.0, end - self._last_end)
+            sensible = np.where(start, temp,
+                                self._a * temp + self._gain * end + self._ramp * ramp)
+        np.copyto(self._last_face, face_c, where=finite)
+        np.copyto(self._last_end, end, where=finite)
+        with np.errstate(invalid='ignore'):
             enthalpy = sensible + p.latent_temp_k * self._fraction
             rising = np.clip((enthalpy - p.as_c) * self._heat_rate, 0.0, 1.0)
             falling = np.clip((enthalpy - p.mf_c) * self._cool_rate, 0.0, 1.0)
@@ -312,11 +358,11 @@ def face_sequence(face_c: npt.ArrayLike, shape: tuple[int, int]) -> FloatArray:
     return face
 
 
-def simulate_wire(params: WireParams, face_c: npt.ArrayLike,
-                  rate_hz: float) -> tuple[FloatArray, FloatArray]:
+def simulate_wire(params: WireParams, face_c: npt.ArrayLike, rate_hz: float,
+                  face_lag_s: float | None = None) -> tuple[FloatArray, FloatArray]:
     """Run the stage over a face sequence (n, axes, segments); return (temp_c, fraction)."""
     face = face_sequence(face_c, params.shape)
-    stage = WireStage(params, rate_hz)
+    stage = WireStage(params, rate_hz, face_lag_s)
     temp = np.empty_like(face)
     fraction = np.empty_like(face)
     for k in range(face.shape[0]):
