@@ -43,8 +43,8 @@ The ``thermal`` estimator's wire stage adds a section, and with it the format be
       prior_rms_c:     [[...]] # the same with the data-sheet prior, degC
 
 Files without it give the ``thermal`` estimator the prior (core/estimation/wire.py) and
-the fast Peltier share a new calibration is fitted with (the data sheet's contact time fits
-a wire driven that way).
+the fast Peltier and gradient shares a new calibration is fitted with (the data sheet's
+contact time fits a wire driven that way).
 Format ``ted_array_calibration/3`` is ``/2`` whose wire section also holds the estimate's
 uncertainty (core/estimation/uncertainty.py; a ``/2`` file gives its prior) and the share
 of the Peltier work that the wire was fitted with (core/estimation/thermal.py; a ``/2``
@@ -54,6 +54,8 @@ file was fitted without, and runs with 0)::
       sigma_rate_gain_s: [[...]] # its growth per K/s of the face's recent motion, s, [0, 1]
       fast_peltier_share: 0.15   # the share of e_ss Q that reaches the face at once, [0, 1]
                                  # (calibrate fits it in [0, 0.15], the wire with it)
+      fast_gradient_share: 0.02  # the share of b_ss V_S passed at once on top of eq. 23's,
+                                 # [-1, 1] (optional: a file without it was fitted with 0)
 
 Q = i * duty * V_S, the Peltier work's input (see :mod:`ted_array_driver.core.estimation`), came
 after the first files: files without ``e_ss_c_per_w`` (and ``peltier_term``) still load, as
@@ -87,7 +89,7 @@ from ted_array_driver import __version__
 from ted_array_driver.core.atomic_write import atomic_write_text
 from ted_array_driver.core.errors import CalibrationError
 from ted_array_driver.core.estimation import SEED_ESTIMATION_RATE_HZ, EstimatorParams, seed_params
-from ted_array_driver.core.estimation.thermal import FAST_PELTIER_SHARE
+from ted_array_driver.core.estimation.thermal import FAST_GRADIENT_SHARE, FAST_PELTIER_SHARE
 from ted_array_driver.core.estimation.uncertainty import UncertaintyParams
 from ted_array_driver.core.estimation.wire import WireParams
 from ted_array_driver.core.geometry import DEFAULT_SHAPE, ArrayShape
@@ -119,7 +121,7 @@ _WIRE_FLOATS = ('contact_time_s', 'heating_shift_c', 'cooling_shift_c', 'rms_c',
 _WIRE_KEYS = ('contact_time_s', 'heating_shift_c', 'cooling_shift_c', 'method', 'rms_c',
               'prior_rms_c')
 _SIGMA_KEYS = ('sigma_floor_c', 'sigma_rate_gain_s')
-_FORMAT_3_KEYS = (*_SIGMA_KEYS, 'fast_peltier_share')
+_FORMAT_3_KEYS = (*_SIGMA_KEYS, 'fast_peltier_share', 'fast_gradient_share')
 _WIRE_METHOD_NAMES = {method: method.name.lower() for method in WireFitMethod}
 _METHOD_NAMES = {method: method.name.lower() for method in FitMethod}
 _PELTIER_NAMES = {term: term.name.lower() for term in PeltierTerm}
@@ -232,6 +234,8 @@ class WireCalibration:
         sigma: the estimate's uncertainty, or None (format /2: the prior's).
         fast_peltier_share: the share of e_ss Q passed to the wire's face at once, that the
             wire was fitted with (0: format /2, fitted without), in [0, 1].
+        fast_gradient_share: the same for b_ss V_S, on top of eq. 23's own (0: fitted
+            without, files before it), in [-1, 1].
     """
 
     contact_time_s: FloatArray
@@ -242,6 +246,7 @@ class WireCalibration:
     prior_rms_c: FloatArray
     sigma: UncertaintyParams | None = None
     fast_peltier_share: float = 0.0
+    fast_gradient_share: float = 0.0
 
     def __post_init__(self) -> None:
         tau = np.array(self.contact_time_s, dtype=np.float64)
@@ -265,16 +270,24 @@ class WireCalibration:
                 0.0 <= float(share) <= 1.0):
             raise CalibrationError(f'wire.fast_peltier_share must lie in [0, 1], got {share!r}')
         object.__setattr__(self, 'fast_peltier_share', float(share))
-        if share and self.sigma is None:
-            raise CalibrationError('a wire fitted with a fast Peltier share needs its '
-                                   f'uncertainty too (format {FORMAT_UNCERTAINTY!r})')
+        gradient = self.fast_gradient_share
+        if isinstance(gradient, bool) or not isinstance(gradient, numbers.Real) or not (
+                -1.0 <= float(gradient) <= 1.0):
+            raise CalibrationError('wire.fast_gradient_share must lie in [-1, 1], got '
+                                   f'{gradient!r}')
+        object.__setattr__(self, 'fast_gradient_share', float(gradient))
+        if (share or gradient) and self.sigma is None:
+            raise CalibrationError('a wire fitted with a fast Peltier or gradient share needs '
+                                   f'its uncertainty too (format {FORMAT_UNCERTAINTY!r})')
 
     @classmethod
     def from_fit(cls, fit: WireFit, sigma: UncertaintyParams | None = None,
-                 fast_peltier_share: float = 0.0) -> WireCalibration:
+                 fast_peltier_share: float = 0.0,
+                 fast_gradient_share: float = 0.0) -> WireCalibration:
         """Keep what a :func:`~ted_array_driver.core.identification.wire_fit.fit_wire` found."""
         return cls(fit.params.contact_time_s, fit.heating_shift_c, fit.cooling_shift_c,
-                   fit.method, fit.rms_c, fit.prior_rms_c, sigma, fast_peltier_share)
+                   fit.method, fit.rms_c, fit.prior_rms_c, sigma, fast_peltier_share,
+                   fast_gradient_share)
 
     def apply(self, alloy: WireParams) -> WireParams:
         """Return ``alloy`` (the driver's prior) with these contact times and shifts."""
@@ -422,7 +435,8 @@ class Calibration:
             if w.sigma is not None:
                 document['wire'].update(sigma_floor_c=w.sigma.floor_c.tolist(),
                                         sigma_rate_gain_s=w.sigma.rate_gain_s.tolist(),
-                                        fast_peltier_share=float(w.fast_peltier_share))
+                                        fast_peltier_share=float(w.fast_peltier_share),
+                                        fast_gradient_share=float(w.fast_gradient_share))
         return document
 
     def to_yaml(self) -> str:
@@ -486,11 +500,14 @@ class Calibration:
         if 'wire' in document:
             with_sigma = document['format'] == FORMAT_UNCERTAINTY
             w = _mapping('wire', document['wire'], _WIRE_KEYS + (_FORMAT_3_KEYS if with_sigma
-                                                                 else ()))
+                                                                 else ()),
+                         ('fast_gradient_share',))
             arrays = {key: _grid(f'wire.{key}', w[key], shape) for key in _WIRE_FLOATS}
-            sigma, share = None, 0.0
+            sigma, share, gradient = None, 0.0, 0.0
             if with_sigma:
                 share = _number('wire.fast_peltier_share', w['fast_peltier_share'])
+                if 'fast_gradient_share' in w:
+                    gradient = _number('wire.fast_gradient_share', w['fast_gradient_share'])
                 grids = [_grid(f'wire.{key}', w[key], shape) for key in _SIGMA_KEYS]
                 try:
                     sigma = UncertaintyParams(*grids)
@@ -498,7 +515,7 @@ class Calibration:
                     raise CalibrationError(f'wire.sigma_{exc}') from exc
             wire = WireCalibration(
                 method=_code_grid('wire.method', w['method'], _WIRE_METHOD_NAMES, shape),
-                sigma=sigma, fast_peltier_share=share, **arrays)
+                sigma=sigma, fast_peltier_share=share, fast_gradient_share=gradient, **arrays)
         return cls(params, provenance, quality, wire)
 
     @classmethod
@@ -584,13 +601,14 @@ def _code_grid(name: str, value: Any,
 
 
 def thermal_calibration(wire: WireCalibration | None, alloy: WireParams,
-                        ) -> tuple[WireParams, UncertaintyParams | None, float]:
-    """Return the thermal estimator's wire, uncertainty and fast Peltier share.
+                        ) -> tuple[WireParams, UncertaintyParams | None, float, float]:
+    """Return the thermal estimator's wire, uncertainty and fast Peltier and gradient shares.
 
     ``alloy``: the driver's prior (its ``mf_c`` .. ``af_c``); without a wire section, the
     priors (the uncertainty's, and :data:`~ted_array_driver.core.estimation.thermal.
-    FAST_PELTIER_SHARE`, the one a new calibration is fitted with).
+    FAST_PELTIER_SHARE` and ``FAST_GRADIENT_SHARE``, those a new calibration is fitted with).
     """
     if wire is None:
-        return alloy, None, FAST_PELTIER_SHARE
-    return wire.apply(alloy), wire.sigma, wire.fast_peltier_share
+        return alloy, None, FAST_PELTIER_SHARE, FAST_GRADIENT_SHARE
+    return (wire.apply(alloy), wire.sigma, wire.fast_peltier_share,
+            wire.fast_gradient_share)

@@ -18,6 +18,7 @@ from ted_array_driver.core.estimation import (
     seed_params,
     simulate,
 )
+from ted_array_driver.core.estimation.thermal import FAST_GRADIENT_SHARE
 from ted_array_driver.core.estimation.uncertainty import uncertainty_prior
 from ted_array_driver.core.estimation.wire import WireParams, simulate_wire, wire_prior
 from ted_array_driver.core.geometry import ArrayShape
@@ -28,7 +29,11 @@ from ted_array_driver.core.identification import (
     Recording,
     identify,
 )
-from ted_array_driver.core.identification.fast_peltier_fit import fast_part, fit_wire_and_share
+from ted_array_driver.core.identification.fast_peltier_fit import (
+    fast_part,
+    fit_wire_and_share,
+    gradient_part,
+)
 from ted_array_driver.core.identification.uncertainty_fit import fit_uncertainty
 
 
@@ -82,8 +87,9 @@ def fit_wire_stage(recording: Recording, params: EstimatorParams,
     """Fit the wire stage's contact times and branch shifts, then the estimate's uncertainty.
 
     The face is eq. 23 run open-loop with ``params`` on the recording's readings, with the
-    Peltier work's fast part (:class:`~ted_array_driver.core.estimation.thermal.FastPeltier`),
-    as the driver runs it, its share fitted with the wire
+    gradient's fast part at FAST_GRADIENT_SHARE and the Peltier work's
+    (:class:`~ted_array_driver.core.estimation.thermal.FastPeltier`), as the driver runs
+    it, the Peltier work's share fitted with the wire
     (:mod:`~ted_array_driver.core.identification.fast_peltier_fit`); ``prior`` defaults to
     the data sheet's (Flexinol 70 degC, the driver's default transformation temperatures).
     The uncertainty's variance model is fitted to the thermal estimate's residuals with the
@@ -92,14 +98,17 @@ def fit_wire_stage(recording: Recording, params: EstimatorParams,
     (:mod:`~ted_array_driver.core.identification.wire_fit`).
     """
     shape = ArrayShape(*recording.shape)
-    face = simulate(params, recording.heat_exchanger_c, recording.joule_a2,
+    eq23 = simulate(params, recording.heat_exchanger_c, recording.joule_a2,
                     recording.seebeck_v, recording.usable, DEFAULT_MAX_HOLD_S,
-                    peltier_w=recording.peltier_w).temp_c
+                    peltier_w=recording.peltier_w)
+    face = eq23.temp_c
+    drive = face + FAST_GRADIENT_SHARE * gradient_part(params, face, eq23.seebeck_v)
     fast = fast_part(params, face, recording.peltier_w)
-    fitted = fit_wire_and_share(face, fast, recording.reference_c, recording.usable,
+    fitted = fit_wire_and_share(drive, fast, recording.reference_c, recording.usable,
                                 prior or wire_prior(shape), recording.rate_hz)
-    estimate, _ = simulate_wire(fitted.wire.params, face + fitted.share * fast,
+    estimate, _ = simulate_wire(fitted.wire.params, drive + fitted.share * fast,
                                 recording.rate_hz)
     sigma = fit_uncertainty(estimate, face, recording.reference_c, recording.usable,
                             recording.rate_hz, uncertainty_prior(shape))
-    return WireCalibration.from_fit(fitted.wire, sigma.params, fitted.share)
+    return WireCalibration.from_fit(fitted.wire, sigma.params, fitted.share,
+                                    FAST_GRADIENT_SHARE)

@@ -304,7 +304,8 @@ def _fit_lines(calibration: Calibration, fallback: Sequence[str]) -> list[str]:
                'tell' if share == FAST_PELTIER_SHARE else 'its lower bound' if share == 0.0
                else 'fitted')
         lines.append(f'wire contact time (estimator thermal; {share:.3g} of the Peltier work at '
-                     f'once, {how}): {tau_ms.min():.1f}..{tau_ms.max():.1f} ms, ' + ', '.join(
+                     f'once, {how}, and {wire.fast_gradient_share:.3g} of the gradient): '
+                     f'{tau_ms.min():.1f}..{tau_ms.max():.1f} ms, ' + ', '.join(
                          f'{m.name.lower()} {c}' for m, c in counts.items() if c)
                      + f'; As, Af shifted {wire.heating_shift_c.min():+.1f}..'
                      f'{wire.heating_shift_c.max():+.1f}, Mf, Ms '

@@ -112,12 +112,13 @@ class Replay:
 
 def replay(trace: Trace, calibration: Calibration, max_hold_s: float = 0.1) -> Replay:
     """Run eq. 23 and the thermal estimator (eq. 23, then the wire) over ``trace``."""
-    face = simulate(calibration.params, trace.heat_exchanger_c, trace.joule_a2,
-                    trace.seebeck_v, trace.valid, max_hold_s,
-                    peltier_w=trace.peltier_w).temp_c
+    eq23 = simulate(calibration.params, trace.heat_exchanger_c, trace.joule_a2,
+                    trace.seebeck_v, trace.valid, max_hold_s, peltier_w=trace.peltier_w)
+    face = eq23.temp_c
     shape = ArrayShape(*calibration.shape)
-    wire, sigma, share = thermal_calibration(calibration.wire, wire_prior(shape))
-    drive = fast_peltier_face(calibration.params, face, trace.peltier_w, share)
+    wire, sigma, share, gradient = thermal_calibration(calibration.wire, wire_prior(shape))
+    drive = fast_peltier_face(calibration.params, face, trace.peltier_w, share,
+                              eq23.seebeck_v, gradient)
     temp, fraction = simulate_wire(wire, drive, calibration.rate_hz)
     sigma_c, _ = simulate_uncertainty(sigma or uncertainty_prior(shape), face, calibration.rate_hz)
     return Replay(face, temp, fraction, sigma_c)

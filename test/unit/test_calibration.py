@@ -344,7 +344,7 @@ def with_wire(calibration: Calibration, sigma: bool = False) -> Calibration:
         rng.uniform(0.02, 0.03, SHAPE), rng.uniform(-2, 2, SHAPE), rng.uniform(-2, 2, SHAPE),
         method, rms, rms + 0.01, UncertaintyParams(rng.uniform(0.1, 0.3, SHAPE),
                                                    rng.uniform(0.0, 0.05, SHAPE))
-        if sigma else None, 0.3 if sigma else 0.0))
+        if sigma else None, 0.3 if sigma else 0.0, -0.04 if sigma else 0.0))
 
 
 def test_a_wire_section_round_trips_as_format_2_and_format_1_stays_without(tmp_path) -> None:
@@ -395,14 +395,21 @@ def test_the_uncertainty_round_trips_as_format_3_and_format_2_gives_the_prior(tm
     calibration.save(path)
     document = yaml.safe_load(path.read_text())
     assert document['format'] == FORMAT_UNCERTAINTY
-    assert list(document['wire'])[-3:] == ['sigma_floor_c', 'sigma_rate_gain_s',
-                                           'fast_peltier_share']
+    assert list(document['wire'])[-4:] == ['sigma_floor_c', 'sigma_rate_gain_s',
+                                           'fast_peltier_share', 'fast_gradient_share']
     assert document['wire']['fast_peltier_share'] == 0.3
+    assert document['wire']['fast_gradient_share'] == -0.04
     loaded = Calibration.load(path)
     assert loaded.wire is not None and loaded.wire.sigma is not None
     assert calibration.wire is not None and calibration.wire.sigma is not None
     assert_array_equal(loaded.wire.sigma.floor_c, calibration.wire.sigma.floor_c)
     assert_array_equal(loaded.wire.sigma.rate_gain_s, calibration.wire.sigma.rate_gain_s)
+    assert loaded.wire.fast_peltier_share == 0.3
+    assert loaded.wire.fast_gradient_share == -0.04
+    del document['wire']['fast_gradient_share']       # a format-3 file from before it
+    path.write_text(yaml.safe_dump(document))
+    loaded = Calibration.load(path)
+    assert loaded.wire is not None and loaded.wire.fast_gradient_share == 0.0
     assert loaded.wire.fast_peltier_share == 0.3
     with_wire(fitted_calibration()).save(path)
     wire = Calibration.load(path).wire
@@ -410,15 +417,19 @@ def test_the_uncertainty_round_trips_as_format_3_and_format_2_gives_the_prior(tm
     assert wire.fast_peltier_share == 0.0              # ... and fitted without the share
     with pytest.raises(CalibrationError, match='needs its uncertainty'):
         dataclasses.replace(wire, fast_peltier_share=0.15)
+    with pytest.raises(CalibrationError, match='needs its uncertainty'):
+        dataclasses.replace(wire, fast_gradient_share=0.02)
 
 
 @pytest.mark.parametrize(('edit', 'message'), [
     (lambda d: d.update(format=FORMAT_WIRE),
-     'unknown: fast_peltier_share, sigma_floor_c, sigma_rate_gain_s'),
+     'unknown: fast_gradient_share, fast_peltier_share, sigma_floor_c, sigma_rate_gain_s'),
     (lambda d: d['wire'].pop('fast_peltier_share'), 'missing: fast_peltier_share'),
     (lambda d: d['wire'].update(fast_peltier_share=1.5), 'fast_peltier_share must lie'),
     (lambda d: d['wire'].update(fast_peltier_share=float('nan')), 'fast_peltier_share must be'),
     (lambda d: d['wire'].update(fast_peltier_share=True), 'fast_peltier_share must be'),
+    (lambda d: d['wire'].update(fast_gradient_share=-1.5), 'fast_gradient_share must lie'),
+    (lambda d: d['wire'].update(fast_gradient_share='x'), 'fast_gradient_share must be'),
     (lambda d: d['wire'].pop('sigma_rate_gain_s'), 'missing: sigma_rate_gain_s'),
     (lambda d: d['wire']['sigma_floor_c'][0].__setitem__(0, 0.0), 'floor_c must lie'),
     (lambda d: d['wire']['sigma_rate_gain_s'][2].__setitem__(1, -0.1), 'rate_gain_s must lie'),

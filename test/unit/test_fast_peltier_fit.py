@@ -15,6 +15,7 @@ from ted_array_driver.core.identification.fast_peltier_fit import (
     best_share,
     fast_part,
     fit_wire_and_share,
+    gradient_part,
     share_costs,
 )
 
@@ -145,6 +146,21 @@ def test_the_fast_part_is_the_drivers_per_unit_of_share() -> None:
         np.testing.assert_allclose(face + share * part,
                                    fast_peltier_face(params, face, peltier, share),
                                    rtol=0, atol=1e-9, equal_nan=True)
+
+
+def test_the_gradient_part_is_the_drivers_per_unit_of_share() -> None:
+    params = seed_params(SHAPE, RATE_HZ)
+    rng = np.random.default_rng(8)
+    face = rng.uniform(30.0, 90.0, (400, *SHAPE.shape))
+    peltier = rng.normal(0.0, 1.0, face.shape)
+    seebeck = rng.normal(0.0, 0.2, face.shape)
+    face[50:60, 1, 2] = np.nan
+    fast, gradient = fast_part(params, face, peltier), gradient_part(params, face, seebeck)
+    for share, gradient_share in ((0.05, 0.02), (FAST_PELTIER_SHARE, -0.03)):
+        np.testing.assert_allclose(
+            face + share * fast + gradient_share * gradient,
+            fast_peltier_face(params, face, peltier, share, seebeck, gradient_share),
+            rtol=0, atol=1e-9, equal_nan=True)
 
 
 def test_best_share_refines_inside_and_holds_the_edges() -> None:

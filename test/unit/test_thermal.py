@@ -14,6 +14,7 @@ from ted_array_driver.core.cycle_state import CycleState
 from ted_array_driver.core.errors import ConfigError
 from ted_array_driver.core.estimation import DynamicEstimator, seed_params
 from ted_array_driver.core.estimation.thermal import (
+    FAST_GRADIENT_SHARE,
     FAST_PELTIER_SHARE,
     FastPeltier,
     ThermalEstimator,
@@ -221,3 +222,54 @@ def test_the_fast_peltier_part_passes_a_share_at_once_and_leaves_the_steady_stat
     for bad in (1.5, -0.1, math.nan, True):
         with pytest.raises(ValueError, match='share'):
             FastPeltier(params, bad)
+
+
+def test_the_fast_gradient_part_passes_its_share_at_once_and_leaves_the_steady_state() -> None:
+    params = shipped_params()
+    shape = params.shape
+    pole = 1.0 - (params.b0_c_per_v + params.b1_c_per_v) / params.b_ss_c_per_v
+    stage = FastPeltier(params, 0.0, FAST_GRADIENT_SHARE)
+    face, q, v = np.full(shape, 50.0), np.zeros(shape), np.full(shape, 0.1)
+    np.testing.assert_array_equal(stage.step(face, q, v), face)          # a start is no step
+    step = stage.step(face, q, v - 0.3)                                  # V_S down by 0.3 V
+    np.testing.assert_allclose(step - face, -0.3 * FAST_GRADIENT_SHARE * params.b_ss_c_per_v
+                               * pole, rtol=1e-12)
+    for _ in range(3000):                                                 # ~25 poles
+        out = stage.step(face, q, v - 0.3)
+    np.testing.assert_allclose(out, face, atol=1e-6)                     # eq. 5 unchanged
+    # With both shares the parts add (one pole); a gradient share needs V_S.
+    both = FastPeltier(params, 0.15, FAST_GRADIENT_SHARE)
+    alone = (FastPeltier(params, 0.15), FastPeltier(params, 0.0, FAST_GRADIENT_SHARE))
+    for k in range(4):
+        qk, vk = q + 0.5 * k, v - 0.1 * k
+        np.testing.assert_allclose(
+            both.step(face, qk, vk) - face,
+            alone[0].step(face, qk) - face + alone[1].step(face, q, vk) - face, rtol=1e-9)
+    with pytest.raises(ValueError, match='seebeck_v'):
+        both.step(face, q)
+    for bad in (1.5, -1.5, math.nan, True):
+        with pytest.raises(ValueError, match='gradient_share'):
+            FastPeltier(params, 0.15, bad)
+
+
+def test_the_thermal_estimator_drives_the_wire_with_eq23s_held_seebeck_voltage() -> None:
+    # Through a gap eq. 23 holds V_S, and so does the gradient's fast part: a wild V_S of an
+    # invalid sample moves neither the face nor the wire.
+    params = shipped_params()
+    shape = params.shape
+    estimators = [ThermalEstimator(params, wire_prior(ArrayShape(*shape)),
+                                   fast_gradient_share=FAST_GRADIENT_SHARE) for _ in range(2)]
+    joule, q = np.full(shape, 0.5), np.full(shape, 0.2)
+    for k in range(60):
+        v = np.full(shape, 0.05 + 0.002 * k)
+        for estimator in estimators:
+            estimator.step(25.0, joule, v, peltier_w=q)
+    valid = np.ones(shape, dtype=bool)
+    valid[0, 0] = False
+    wild = np.full(shape, 0.05 + 0.002 * 60)
+    held = wild.copy()
+    wild[0, 0], held[0, 0] = 5.0, 0.05 + 0.002 * 59
+    a = estimators[0].step(25.0, joule, wild, valid, peltier_w=q).temp_c.copy()
+    b = estimators[1].step(25.0, joule, held, valid, peltier_w=q).temp_c
+    np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(estimators[0].face.seebeck_v[0, 0], held[0, 0])

@@ -174,6 +174,16 @@ class DynamicEstimator:
         """The estimate read as the TED's top face (the thermal estimator's first stage)."""
         return self._output.temp_c
 
+    @property
+    def seebeck_v(self) -> FloatArray:
+        """V_S as the last step used it (the last usable one through a gap), V; do not write.
+
+        NaN before a segment's first usable V_S. The buffer alternates between steps: read it
+        after each.
+        """
+        row: FloatArray = self._rows[self._latest][self._V]
+        return row
+
     def set_alloy(self, old_c: tuple[float, ...], new_c: tuple[float, ...]) -> None:
         """Nothing to do: eq. 23 has no transformation temperatures (see ThermalEstimator)."""
 
@@ -364,11 +374,13 @@ class SimulationResult(NamedTuple):
     Attributes:
         temp_c: estimate, degC; NaN where INVALID.
         status: :class:`SegmentStatus` codes, uint8.
+        seebeck_v: V_S as each step used it (the last usable one through a gap), V.
 
     """
 
     temp_c: FloatArray
     status: CodeArray
+    seebeck_v: FloatArray
 
 
 def simulate(params: EstimatorParams, heat_exchanger_c: npt.ArrayLike, joule_a2: npt.ArrayLike,
@@ -410,9 +422,11 @@ def simulate(params: EstimatorParams, heat_exchanger_c: npt.ArrayLike, joule_a2:
     estimator = DynamicEstimator(params, max_hold_s, max_bridge_s)
     temp_c = np.empty(expected)
     status = np.empty(expected, dtype=np.uint8)
+    used_v = np.empty(expected)
     for t in range(n):
         out = estimator.step(float(hx[t]), joule[t], seebeck[t],
                              None if mask is None else mask[t], peltier_w=peltier[t])
         temp_c[t] = out.temp_c
         status[t] = out.status
-    return SimulationResult(temp_c, status)
+        used_v[t] = estimator.seebeck_v
+    return SimulationResult(temp_c, status, used_v)

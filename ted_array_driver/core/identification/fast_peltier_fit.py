@@ -109,6 +109,19 @@ def fast_part(params: EstimatorParams, face_c: npt.ArrayLike,
     return np.asarray(np.nan_to_num(fast, nan=0.0), dtype=np.float64)
 
 
+def gradient_part(params: EstimatorParams, face_c: npt.ArrayLike,
+                  seebeck_v: npt.ArrayLike) -> FloatArray:
+    """Return ``b_ss (V_S - V_lp)`` over a sequence (n, axes, segs), degC per unit share.
+
+    ``seebeck_v`` as eq. 23 used it (held through gaps). The drive of :class:`FastPeltier`
+    at a gradient share g is ``face_c + g * gradient_part`` (0 where the face is unknown),
+    with its Peltier share's part added.
+    """
+    face = np.asarray(face_c, dtype=np.float64)
+    fast = fast_peltier_face(params, face, np.zeros_like(face), 0.0, seebeck_v, 1.0) - face
+    return np.asarray(np.nan_to_num(fast, nan=0.0), dtype=np.float64)
+
+
 def share_costs(face_c: FloatArray, fast_c: FloatArray, reference_c: FloatArray,
                 usable: BoolArray, wire: WireParams, rate_hz: float,
                 shares: FloatArray) -> FloatArray:
