@@ -42,9 +42,8 @@ The ``thermal`` estimator's wire stage adds a section, and with it the format be
       rms_c:           [[...]] # wire stage against the reference, degC (.nan: no data)
       prior_rms_c:     [[...]] # the same with the data-sheet prior, degC
 
-Files without it give the ``thermal`` estimator the prior (core/estimation/wire.py) and
-the fast Peltier and gradient shares a new calibration is fitted with (the data sheet's
-contact time fits a wire driven that way).
+Files without it give ``thermal`` the prior (core/estimation/wire.py) and the fast shares
+a new calibration is fitted with.
 Format ``ted_array_calibration/3`` is ``/2`` whose wire section also holds the estimate's
 uncertainty (core/estimation/uncertainty.py; a ``/2`` file gives its prior) and the share
 of the Peltier work that the wire was fitted with (core/estimation/thermal.py; a ``/2``
@@ -54,20 +53,15 @@ file was fitted without, and runs with 0)::
       sigma_rate_gain_s: [[...]] # its growth per K/s of the face's recent motion, s, [0, 1]
       fast_peltier_share: 0.15   # the share of e_ss Q that reaches the face at once, [0, 1]
                                  # (calibrate fits it in [0, 0.15], the wire with it)
-      fast_gradient_share: 0.02  # the share of b_ss V_S passed at once on top of eq. 23's,
-                                 # [-1, 1] (optional: a file without it was fitted with 0)
+      fast_gradient_share: 0.02  # b_ss V_S's, [-1, 1] (optional: without it, fitted with 0)
 
-Q = i * duty * V_S, the Peltier work's input (see :mod:`ted_array_driver.core.estimation`), came
-after the first files: files without ``e_ss_c_per_w`` (and ``peltier_term``) still load, as
-the seed's model. :meth:`Calibration.save` always writes both. The format name stays
-``ted_array_calibration/1``: old files are valid new files; a new file with e_ss is refused by
-older software (unknown key), which could not apply the term.
+Q = i * duty * V_S (:mod:`ted_array_driver.core.estimation`) came after the first files:
+files without ``e_ss_c_per_w`` (and ``peltier_term``) load as the seed's model; ``save``
+writes both, under ``ted_array_calibration/1`` (older software refuses the unknown key).
 
 :meth:`Calibration.load` raises :class:`CalibrationError` for a missing, unreadable or
 corrupt file, a wrong format or shape, NaN or infinite parameters and unstable dynamics;
-:meth:`Calibration.save` writes atomically (a temporary file in the same directory, then
-``os.replace``, :mod:`ted_array_driver.core.atomic_write`), so a reader never sees a
-half-written file.
+:meth:`Calibration.save` writes atomically (:mod:`ted_array_driver.core.atomic_write`).
 """
 
 from __future__ import annotations
@@ -265,18 +259,13 @@ class WireCalibration:
         if any(np.shape(getattr(self, n)) != tau.shape for n in _WIRE_KEYS) or (
                 self.sigma is not None and self.sigma.shape != tau.shape):
             raise CalibrationError('wire arrays must share one shape')
-        share = self.fast_peltier_share
-        if isinstance(share, bool) or not isinstance(share, numbers.Real) or not (
-                0.0 <= float(share) <= 1.0):
-            raise CalibrationError(f'wire.fast_peltier_share must lie in [0, 1], got {share!r}')
-        object.__setattr__(self, 'fast_peltier_share', float(share))
-        gradient = self.fast_gradient_share
-        if isinstance(gradient, bool) or not isinstance(gradient, numbers.Real) or not (
-                -1.0 <= float(gradient) <= 1.0):
-            raise CalibrationError('wire.fast_gradient_share must lie in [-1, 1], got '
-                                   f'{gradient!r}')
-        object.__setattr__(self, 'fast_gradient_share', float(gradient))
-        if (share or gradient) and self.sigma is None:
+        for name, low in (('fast_peltier_share', 0.0), ('fast_gradient_share', -1.0)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, numbers.Real) or not (
+                    low <= float(value) <= 1.0):
+                raise CalibrationError(f'wire.{name} must lie in [{low:g}, 1], got {value!r}')
+            object.__setattr__(self, name, float(value))
+        if (self.fast_peltier_share or self.fast_gradient_share) and self.sigma is None:
             raise CalibrationError('a wire fitted with a fast Peltier or gradient share needs '
                                    f'its uncertainty too (format {FORMAT_UNCERTAINTY!r})')
 
@@ -506,8 +495,7 @@ class Calibration:
             sigma, share, gradient = None, 0.0, 0.0
             if with_sigma:
                 share = _number('wire.fast_peltier_share', w['fast_peltier_share'])
-                if 'fast_gradient_share' in w:
-                    gradient = _number('wire.fast_gradient_share', w['fast_gradient_share'])
+                gradient = _number('wire.fast_gradient_share', w.get('fast_gradient_share', 0))
                 grids = [_grid(f'wire.{key}', w[key], shape) for key in _SIGMA_KEYS]
                 try:
                     sigma = UncertaintyParams(*grids)
@@ -605,10 +593,8 @@ def thermal_calibration(wire: WireCalibration | None, alloy: WireParams,
     """Return the thermal estimator's wire, uncertainty and fast Peltier and gradient shares.
 
     ``alloy``: the driver's prior (its ``mf_c`` .. ``af_c``); without a wire section, the
-    priors (the uncertainty's, and :data:`~ted_array_driver.core.estimation.thermal.
-    FAST_PELTIER_SHARE` and ``FAST_GRADIENT_SHARE``, those a new calibration is fitted with).
+    priors (the uncertainty's, and the shares a new calibration is fitted with).
     """
     if wire is None:
         return alloy, None, FAST_PELTIER_SHARE, FAST_GRADIENT_SHARE
-    return (wire.apply(alloy), wire.sigma, wire.fast_peltier_share,
-            wire.fast_gradient_share)
+    return wire.apply(alloy), wire.sigma, wire.fast_peltier_share, wire.fast_gradient_share

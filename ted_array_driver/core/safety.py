@@ -40,7 +40,7 @@ MIN_DRIVEN_DUTY = DUTY_PER_RAW * math.ceil(
     MIN_CURRENT_PULSE_S * SAMPLE_RATE_HZ / DUTY_PER_RAW - 1e-9)
 #: The heating limit holds for the estimate plus this many of its sigmas (the cooling one
 #: for the estimate minus them): on the goal run of ``bench_estimators`` the truth while
-#: heating came at most 0.85 degC above the hottest of the estimate and the face, 0.37 with
+#: heating came at most 0.74 degC above the hottest of the estimate and the face, 0.35 with
 #: 2 sigma (``guard_overshoot_c``, ``guard_overshoot_no_sigma_c``).
 GUARD_SIGMAS = 2.0
 

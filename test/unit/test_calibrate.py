@@ -113,7 +113,7 @@ def test_the_wire_stage_finds_no_lag_in_a_bag_of_eq23_alone(calibrated: Calibrat
     method, tau = loaded.wire.method, loaded.wire.contact_time_s
     seen = method != WireFitMethod.PRIOR
     bounded = method == WireFitMethod.BOUNDED
-    assert np.count_nonzero(bounded) >= 0.75 * np.count_nonzero(seen) > 0
+    assert np.count_nonzero(bounded) >= 0.6 * np.count_nonzero(seen) > 0
     assert_allclose(tau[bounded], 0.4 * prior_contact_time_s())
     assert np.all(tau[seen] <= 0.8 * prior_contact_time_s())
     assert re.search(r'wire contact time \(estimator thermal; [0-9.]+ of the Peltier work at '

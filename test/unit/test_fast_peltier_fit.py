@@ -81,9 +81,9 @@ def test_after_the_last_refit_the_share_stays_the_one_the_wire_was_fitted_at(
     drives, fits, found = [], [], []
     real_fit, real_best = fast_peltier_fit.fit_wire, fast_peltier_fit.best_share
 
-    def fit_spy(face, *args):
+    def fit_spy(face, *args, **kwargs):
         drives.append(face)
-        fits.append(real_fit(face, *args))
+        fits.append(real_fit(face, *args, **kwargs))
         return fits[-1]
 
     def best_spy(*args):
@@ -95,8 +95,12 @@ def test_after_the_last_refit_the_share_stays_the_one_the_wire_was_fitted_at(
     fit, _, face, fast, _ = _fit(0.05)
     assert fit.rounds == 1 and len(fits) == 2
     assert abs(found[-1] - fit.share) > 0.002         # the cap stopped a move ...
-    # ... and the wire returned is the one fitted last, at the share returned.
-    assert fit.wire is fits[-1]
+    # ... and the wire returned is the one fitted last, at the share returned, its errors
+    # filled in (the refits leave them out).
+    np.testing.assert_array_equal(fit.wire.params.contact_time_s,
+                                  fits[-1].params.contact_time_s)
+    np.testing.assert_array_equal(fit.wire.cooling_shift_c, fits[-1].cooling_shift_c)
+    assert np.all(np.isnan(fits[-1].rms_c)) and np.all(np.isfinite(fit.wire.rms_c))
     np.testing.assert_allclose(drives[-1], face + fit.share * fast)
 
 

@@ -164,3 +164,24 @@ def test_the_in_place_path_equals_the_masked_rule() -> None:
         np.testing.assert_allclose(a.temp_c, b.temp_c, rtol=0, atol=1e-9)
         np.testing.assert_allclose(a.fraction, b.fraction, rtol=0, atol=1e-12)
     assert fast._all_known
+
+
+def test_a_block_run_equals_its_steps() -> None:
+    # run() forms the hold's inputs for a block at once when it can; through starts and gaps
+    # it steps. Either way it is step() row by row, to rounding.
+    rng = np.random.default_rng(11)
+    params = WireParams(rng.uniform(0.02, 0.04, SHAPE.shape), SHAPE.full(28.7))
+    face = np.repeat(rng.uniform(20.0, 110.0, (40, *SHAPE.shape)), 6, axis=0)
+    face[30:34, 1, 2] = np.nan                       # a gap: the segment restarts
+    stepped, blocked = WireStage(params, RATE_HZ), WireStage(params, RATE_HZ)
+    expected_t, expected_x = np.empty_like(face), np.empty_like(face)
+    for k, row in enumerate(face):
+        out = stepped.step(row)
+        expected_t[k], expected_x[k] = out.temp_c, out.fraction
+    temp, fraction = np.empty_like(face), np.empty_like(face)
+    for start in range(0, face.shape[0], 25):
+        blocked.run(face[start:start + 25], temp[start:start + 25], fraction[start:start + 25])
+    np.testing.assert_allclose(temp, expected_t, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(fraction, expected_x, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(blocked.output.temp_c, stepped.output.temp_c, atol=1e-9)
+    assert np.any(np.isnan(temp[30:34, 1, 2])) and np.all(np.isfinite(temp[40:]))

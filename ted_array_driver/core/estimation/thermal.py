@@ -34,7 +34,7 @@ exit near Mf. 0.02 was chosen on the excitations: the wire stage's e^4 over thei
 transients, with the wire and the Peltier share refitted at each value, is lowest there on
 all three plants (0.01 and 0.03 cost 1.3-1.8x and 1.2-1.7x as much, 0 3.1-4.5x, 0.04
 2.3-4x; offline, by hand); over the goal runs it took the maximum from 2.35 / 3.06 / 3.03 to
-2.45 / 2.39 / 2.80 degC and p99 from 0.98-1.16 to 0.83-0.99 (README, Estimation). The
+2.71 / 2.40 / 2.80 degC and p99 from 0.98-1.16 to 0.83-0.94 (README, Estimation). The
 safety gate keeps eq. 23's own face (with the estimate plus two sigmas): the fast parts are
 the wire's input, fitted for it.
 

@@ -223,7 +223,7 @@ class WireStage:
         self._all_known = False
         self._ones = np.ones(shape[0] * shape[1])  # finite test: a dot product (np.sum: 5 us)
         self._buffers = tuple(np.empty(shape) for _ in range(3))
-        self._last_face = np.full(shape, math.nan)     # f_t-1, the last face estimate
+        self._led = np.full(shape, math.nan)    # (face_lag_s / dt) f_t-1, f the face estimate
         self._last_end = np.full(shape, math.nan)      # F_t-1, the face at the last step's end
         self._temp = np.full(shape, math.nan)
         self._fraction = np.zeros(shape)
@@ -240,6 +240,7 @@ class WireStage:
         self._a = np.exp(-1.0 / (self.rate_hz * p.contact_time_s))
         self._gain = 1.0 - self._a
         self._ramp = self._a - self._gain * (self.rate_hz * p.contact_time_s)
+        self._hold = self._gain + self._ramp
         self._heat_rate = 1.0 / (p.af_c - p.as_c + p.latent_temp_k)
         self._cool_rate = 1.0 / (p.ms_c - p.mf_c + p.latent_temp_k)
 
@@ -286,20 +287,26 @@ class WireStage:
         docstring is a clip of the fraction between the two: ``min(max(xi, rising),
         falling)``.
         """
-        p = self.params
         temp, xi = self._temp, self._fraction
         enthalpy, rising, falling = self._buffers
-        np.subtract(face_c, self._last_face, out=rising)
-        np.copyto(self._last_face, face_c)
-        rising *= self._lead
-        rising += face_c                                  # F_t, the face at the step's end
-        np.subtract(rising, self._last_end, out=falling)
+        np.multiply(face_c, 1.0 + self._lead, out=rising)
+        rising -= self._led                               # F_t, the face at the step's end
+        np.multiply(face_c, self._lead, out=self._led)
+        np.multiply(temp, self._a, out=enthalpy)
+        np.multiply(rising, self._hold, out=falling)
+        enthalpy += falling
+        np.multiply(self._last_end, self._ramp, out=falling)
+        enthalpy -= falling                 # T* = a T + (1 - a) F_t + c (F_t - F_t-1)
         np.copyto(self._last_end, rising)
-        falling *= self._ramp
-        np.subtract(rising, temp, out=enthalpy)
-        enthalpy *= self._gain
-        enthalpy += temp
-        enthalpy += falling                               # the sensible update T*
+        self._split(enthalpy)
+        np.copyto(self._out_temp, temp)
+        np.copyto(self._out_fraction, xi)
+
+    def _split(self, enthalpy: FloatArray) -> None:
+        """Share ``enthalpy`` (T*, overwritten with H) between temperature and fraction."""
+        p = self.params
+        temp, xi = self._temp, self._fraction
+        _, rising, falling = self._buffers
         np.multiply(p.latent_temp_k, xi, out=rising)
         enthalpy += rising                                # H = T* + (L / c_p) xi
         np.subtract(enthalpy, p.as_c, out=rising)
@@ -312,6 +319,44 @@ class WireStage:
         np.minimum(xi, 1.0, out=xi)
         np.multiply(p.latent_temp_k, xi, out=rising)
         np.subtract(enthalpy, rising, out=temp)
+
+    def run(self, face_c: FloatArray, temp_out: FloatArray,
+            fraction_out: FloatArray | None = None) -> None:
+        """Step over a block of faces (m, axes, segments): row k's output into ``temp_out[k]``.
+
+        The same as :meth:`step` on each row (and ``fraction_out[k]``, if given), to
+        rounding. With every segment known and the block's faces finite, the hold's inputs
+        ``(1 - a + c) F_t - c F_t-1`` are formed for the whole block at once, which leaves
+        each step its enthalpy split (the fit's stage runs: identification.wire_fit).
+        """
+        m = face_c.shape[0]
+        if m == 0:
+            return
+        if not (self._all_known and np.isfinite(face_c).all()):
+            for k in range(m):
+                out = self.step(face_c[k])
+                temp_out[k] = out.temp_c
+                if fraction_out is not None:
+                    fraction_out[k] = out.fraction
+            return
+        ends = np.empty_like(face_c)                      # F_t, the faces at the steps' ends
+        np.multiply(face_c, 1.0 + self._lead, out=ends)
+        ends[0] -= self._led
+        ends[1:] -= self._lead * face_c[:-1]
+        drive = ends * self._hold
+        drive[0] -= self._ramp * self._last_end
+        drive[1:] -= self._ramp * ends[:-1]
+        np.multiply(face_c[-1], self._lead, out=self._led)
+        np.copyto(self._last_end, ends[-1])
+        temp, xi = self._temp, self._fraction
+        enthalpy = self._buffers[0]
+        for k in range(m):
+            np.multiply(temp, self._a, out=enthalpy)
+            enthalpy += drive[k]                          # T*
+            self._split(enthalpy)
+            temp_out[k] = temp
+            if fraction_out is not None:
+                fraction_out[k] = xi
         np.copyto(self._out_temp, temp)
         np.copyto(self._out_fraction, xi)
 
@@ -325,11 +370,11 @@ class WireStage:
             projected = project_into_loop(np.where(start, face_c, 0.0), self._fraction, p)
             np.copyto(self._fraction, projected, where=start)
         with np.errstate(invalid='ignore'):
-            end = np.where(start, face_c, face_c + self._lead * (face_c - self._last_face))
+            end = np.where(start, face_c, (1.0 + self._lead) * face_c - self._led)
             ramp = np.where(start, 0.0, end - self._last_end)
             sensible = np.where(start, temp,
                                 self._a * temp + self._gain * end + self._ramp * ramp)
-        np.copyto(self._last_face, face_c, where=finite)
+        np.copyto(self._led, self._lead * face_c, where=finite)
         np.copyto(self._last_end, end, where=finite)
         with np.errstate(invalid='ignore'):
             enthalpy = sensible + p.latent_temp_k * self._fraction
@@ -365,8 +410,8 @@ def simulate_wire(params: WireParams, face_c: npt.ArrayLike, rate_hz: float,
     stage = WireStage(params, rate_hz, face_lag_s)
     temp = np.empty_like(face)
     fraction = np.empty_like(face)
-    for k in range(face.shape[0]):
-        out = stage.step(face[k])
-        temp[k] = out.temp_c
-        fraction[k] = out.fraction
+    block = 256
+    for start in range(0, face.shape[0], block):
+        stop = start + block
+        stage.run(face[start:stop], temp[start:stop], fraction[start:stop])
     return temp, fraction

@@ -4,9 +4,11 @@
 Q_lp)`` to the face that drives the wire: the junctions' Peltier heat follows the current
 at once, and the bottom face warms within tens of milliseconds of a reversal to cooling.
 How much of it shows on the top face within the wire's lag is a property of the module:
-light junction faces (the sim's even slab, the seed's numbers) pass ~0.15 of it, a module
+light junction faces (the sim's even slab, the seed's numbers) pass ~0.15 of it (0.08-0.11
+beside the gradient's fast part), a module
 whose alumina plates hold most of its heat capacity much less (the ``plates`` plant of
-``ted_array_sim.experiments.estimators``: ~0.05; docs/physical_parameters.md). So
+``ted_array_sim.experiments.estimators``: 0.046, 0 beside the gradient's part;
+docs/physical_parameters.md). So
 ``calibrate`` fits one share per array, the module being the same under every segment:
 
 1. the wire stage (:func:`~.wire_fit.fit_wire`) is fitted with the prior share;
@@ -18,19 +20,24 @@ whose alumina plates hold most of its heat capacity much less (the ``plates`` pl
    costs (e^4 grows with the fourth power of a share's error, its root with the square:
    :func:`best_share`);
 3. while that moves the share by SHARE_TOLERANCE of itself or more, the wire is refitted
-   with the new share and step 2's local pass repeated, SHARE_ROUNDS refits at most (the
-   contact time and the share trade off: both set how soon the wire follows a reversal,
-   so the wire fitted at one share pulls the next toward it); a last move below the
-   tolerance is taken with the wire kept, and after the last refit the share it was
-   fitted at is kept.
+   with the new share (one round from the last fit: :func:`~.wire_fit.fit_wire`'s
+   ``start``) and step 2's local pass repeated, SHARE_ROUNDS refits at most (the contact
+   time and the share trade off: both set how soon the wire follows a reversal, so the
+   wire fitted at one share pulls the next toward it, by a ratio of ~0.25 on the sim's
+   plants); from the second refit on, the share refitted at is the fixed point of the
+   secant through the last two rounds (share fitted at -> share found) when that ratio is
+   in (0, 1), which saves a refit or two; a last move below the tolerance is taken with the
+   wire kept, and after the last refit the share it was fitted at is kept.
 
-The upper bound is the prior, the even slab's: heavier faces only lower the share. On the
-sim's even-slab plants the excitation's e^4 keeps falling to ~0.2, where their goal runs
-are worse (maximum 2.4 -> 2.6, 3.1 -> 3.3 degC): the bound holds them at 0.15
-(:attr:`ShareFitMethod.BOUNDED`). A recording that cannot tell the shares apart (no
-Peltier work to speak of: the costs over the coarse grid within FLAT_COST of each other)
-keeps the prior (:attr:`ShareFitMethod.PRIOR`). On data from the model itself the share is
-recovered within 2%, next to the bound too (test/unit/test_fast_peltier_fit.py).
+The upper bound is the prior, the even slab's: heavier faces only lower the share. Before
+the gradient's fast part (:data:`~ted_array_driver.core.estimation.thermal.
+FAST_GRADIENT_SHARE`, with which the face is driven here) the sim's even-slab plants' e^4
+kept falling to ~0.2, where their goal runs are worse, and the bound held them at 0.15
+(:attr:`ShareFitMethod.BOUNDED`); with it they fit 0.08-0.11. A recording that cannot
+tell the shares apart (no Peltier work to speak of: the costs over the coarse grid within
+FLAT_COST of each other) keeps the prior (:attr:`ShareFitMethod.PRIOR`). On data from the
+model itself the share is recovered within 2%, next to the bound too
+(test/unit/test_fast_peltier_fit.py).
 """
 
 from __future__ import annotations
@@ -51,6 +58,7 @@ from ted_array_driver.core.identification.wire_fit import (
     grid_minimum,
     stage_errors,
     tiled_params,
+    with_quality,
 )
 
 #: Shares tried in the first pass, evenly over [0, FAST_PELTIER_SHARE].
@@ -172,12 +180,14 @@ def fit_wire_and_share(face_c: npt.ArrayLike, fast_c: npt.ArrayLike,
     if fast.shape != face.shape:
         raise ValueError(f'fast_c must have the shape of face_c {face.shape}, got {fast.shape}')
     share = FAST_PELTIER_SHARE
-    fit = fit_wire(face + share * fast, ref, use, prior, rate_hz)   # checks the shapes
+    fit = fit_wire(face + share * fast, ref, use, prior, rate_hz, quality=False)
     coarse = np.linspace(0.0, FAST_PELTIER_SHARE, SHARE_GRID_POINTS)
     guess = best_share(coarse, share_costs(face, fast, ref, use, fit.params, rate_hz, coarse))
     if guess is None:
-        return ShareFit(fit, share, ShareFitMethod.PRIOR, 0)
+        return ShareFit(with_quality(fit, face + share * fast, ref, use, prior, rate_hz), share,
+                        ShareFitMethod.PRIOR, 0)
     rounds = 0
+    last: tuple[float, float] | None = None     # the round before's (share, found)
     while True:
         grid = _local(guess)
         found = best_share(grid, share_costs(face, fast, ref, use, fit.params, rate_hz, grid))
@@ -187,9 +197,17 @@ def fit_wire_and_share(face_c: npt.ArrayLike, fast_c: npt.ArrayLike,
             break
         if rounds == SHARE_ROUNDS:
             break
-        share = guess = found
-        fit = fit_wire(face + share * fast, ref, use, prior, rate_hz)
+        following = found
+        if last is not None:        # two rounds: the secant's fixed point of share -> found
+            ratio = (found - last[1]) / (share - last[0])
+            if 0.0 < ratio < 1.0:
+                following = min(max((found - ratio * share) / (1.0 - ratio), 0.0),
+                                FAST_PELTIER_SHARE)
+        last = (share, found)
+        share = guess = following
+        fit = fit_wire(face + share * fast, ref, use, prior, rate_hz, start=fit, quality=False)
         rounds += 1
     edge = share <= 0.0 or share >= FAST_PELTIER_SHARE
+    fit = with_quality(fit, face + share * fast, ref, use, prior, rate_hz)
     return ShareFit(fit, float(share), ShareFitMethod.BOUNDED if edge else ShareFitMethod.FITTED,
                     rounds)

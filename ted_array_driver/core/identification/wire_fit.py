@@ -32,6 +32,7 @@ quality record says which segment got what and why.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from enum import IntEnum
 
@@ -122,7 +123,8 @@ def stage_errors(params: WireParams, face_c: FloatArray, reference_c: FloatArray
     unit share, degC: :mod:`.fast_peltier_fit`); ``face_c``, ``reference_c`` and the masks
     are (n, axes, segs). Returns, each (grid, axes, segs): the sum of e^2 over ``masks[0]``,
     the sum of e^4 over each mask, the max |e| over ``masks[0]``, degC to those powers. The
-    stage runs step by step; the errors are summed a block of steps at a time.
+    stage runs a block of steps at a time (:meth:`WireStage.run`), and the errors are summed
+    a block at a time.
     """
     stage = WireStage(params, rate_hz)
     n, axes, segs = face_c.shape
@@ -137,8 +139,7 @@ def stage_errors(params: WireParams, face_c: FloatArray, reference_c: FloatArray
             fast_c, shares = fast
             faces += np.repeat(shares, axes)[None, :, None] * np.tile(fast_c[start:stop],
                                                                       (1, grid, 1))
-        for k in range(stop - start):
-            temps[k] = stage.step(faces[k]).temp_c
+        stage.run(faces, temps)
         err = temps[:stop - start].reshape(-1, grid, axes, segs) - reference_c[start:stop, None]
         np.nan_to_num(err, copy=False)
         err2 = err * err
@@ -258,8 +259,14 @@ def _transients(reference_c: FloatArray, use: BoolArray,
 
 
 def fit_wire(face_c: npt.ArrayLike, reference_c: npt.ArrayLike, usable: npt.ArrayLike,
-             prior: WireParams, rate_hz: float) -> WireFit:
+             prior: WireParams, rate_hz: float, start: WireFit | None = None,
+             quality: bool = True) -> WireFit:
     """Fit each segment's contact time and branch shifts (module docstring).
+
+    ``start``: a fit of the same recording with a face a little off this one (the share
+    fit's refits, :mod:`.fast_peltier_fit`): one round from it instead of the coarse grid
+    and ROUNDS. ``quality=False`` leaves the errors NaN (two stage runs fewer): for a fit
+    that :func:`with_quality` completes, or that is thrown away.
 
     Args:
         face_c: face estimate (eq. 23 open-loop over the recording), degC, (n, axes, segs);
@@ -289,12 +296,18 @@ def fit_wire(face_c: npt.ArrayLike, reference_c: npt.ArrayLike, usable: npt.Arra
     zero = np.zeros((axes, segs))
     coarse = np.broadcast_to(np.log(GRID_FACTORS)[:, None, None],
                              (GRID_FACTORS.size, axes, segs))
-    (cost,) = _cost(tiled_params(prior, coarse), coarse.shape[0], face, ref, (weighted,), rate_hz)
-    log_tau, edge = grid_minimum(coarse, cost)
-    heat_c, cool_c = _fit_shifts(_shifted(prior, log_tau, zero, zero), zero, zero, face, ref,
-                                 use, rate_hz)
+    if start is None:
+        (cost,) = _cost(tiled_params(prior, coarse), coarse.shape[0], face, ref, (weighted,),
+                        rate_hz)
+        log_tau, edge = grid_minimum(coarse, cost)
+        heat_c, cool_c = _fit_shifts(_shifted(prior, log_tau, zero, zero), zero, zero, face,
+                                     ref, use, rate_hz)
+    else:
+        log_tau = np.log(start.params.contact_time_s / prior.contact_time_s)
+        edge = start.method == WireFitMethod.BOUNDED
+        heat_c, cool_c = start.heating_shift_c, start.cooling_shift_c
     step = float(np.log(GRID_FACTORS[1] / GRID_FACTORS[0]))
-    for _ in range(ROUNDS):
+    for _ in range(ROUNDS if start is None else 1):
         fine = log_tau[None] + np.linspace(-step, step, FINE_POINTS)[:, None, None]
         (cost,) = _cost(tiled_params(_shifted(prior, zero, heat_c, cool_c), fine), FINE_POINTS,
                         face, ref, (weighted,), rate_hz)
@@ -302,6 +315,8 @@ def fit_wire(face_c: npt.ArrayLike, reference_c: npt.ArrayLike, usable: npt.Arra
         log_tau = np.where(edge, log_tau, np.clip(refined, coarse[0], coarse[-1]))
         heat_c, cool_c = _fit_shifts(_shifted(prior, log_tau, zero, zero), heat_c, cool_c,
                                      face, ref, use, rate_hz)
+    if start is not None:           # a refit may carry a contact time onto a bound
+        edge = edge | (log_tau <= coarse[0]) | (log_tau >= coarse[-1])
     method = np.full((axes, segs), WireFitMethod.FITTED, dtype=np.uint8)
     method[edge] = WireFitMethod.BOUNDED
     fast_samples = fast.sum(axis=0)
@@ -312,16 +327,27 @@ def fit_wire(face_c: npt.ArrayLike, reference_c: npt.ArrayLike, usable: npt.Arra
         prior.ms_c + cool_c > prior.af_c + heat_c)
     heat_c, cool_c = np.where(bad, 0.0, heat_c), np.where(bad, 0.0, cool_c)
     params = _shifted(prior, np.where(weak, 0.0, log_tau), heat_c, cool_c)
+    unknown = np.full((axes, segs), np.nan)
+    fit = WireFit(params=params, method=method, heating_shift_c=heat_c, cooling_shift_c=cool_c,
+                  rms_c=unknown, prior_rms_c=unknown, max_c=unknown, prior_max_c=unknown,
+                  fast_samples=np.asarray(fast_samples, dtype=np.int64))
+    return with_quality(fit, face, ref, use, prior, rate_hz) if quality else fit
+
+
+def with_quality(fit: WireFit, face_c: FloatArray, reference_c: FloatArray, usable: BoolArray,
+                 prior: WireParams, rate_hz: float) -> WireFit:
+    """Return ``fit`` with its errors and the prior's over the recording (:func:`fit_wire`'s)."""
+    use = usable & np.isfinite(face_c) & np.isfinite(reference_c)
     count = np.maximum(use.sum(axis=0), 1)
     nothing = ~use.any(axis=0)
-    sum2, _, worst = (x[0] for x in stage_errors(params, face, ref, (use,), rate_hz))
-    prior2, _, prior_worst = (x[0] for x in stage_errors(prior, face, ref, (use,), rate_hz))
+    sum2, _, worst = (x[0] for x in stage_errors(fit.params, face_c, reference_c, (use,),
+                                                 rate_hz))
+    prior2, _, prior_worst = (x[0] for x in stage_errors(prior, face_c, reference_c, (use,),
+                                                         rate_hz))
 
     def rms(total: FloatArray) -> FloatArray:
         return np.where(nothing, np.nan, np.sqrt(total / count))
 
-    return WireFit(params=params, method=method, heating_shift_c=heat_c, cooling_shift_c=cool_c,
-                   rms_c=rms(sum2), prior_rms_c=rms(prior2),
-                   max_c=np.where(nothing, np.nan, worst),
-                   prior_max_c=np.where(nothing, np.nan, prior_worst),
-                   fast_samples=np.asarray(fast_samples, dtype=np.int64))
+    return dataclasses.replace(fit, rms_c=rms(sum2), prior_rms_c=rms(prior2),
+                               max_c=np.where(nothing, np.nan, worst),
+                               prior_max_c=np.where(nothing, np.nan, prior_worst))
