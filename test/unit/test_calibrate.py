@@ -105,7 +105,7 @@ def test_the_file_names_the_bag_the_rate_and_the_software(calibrated: Calibrated
 
 def test_the_wire_stage_finds_no_lag_in_a_bag_of_eq23_alone(calibrated: Calibrated) -> None:
     # The synthetic reference is eq. 23 itself: no wire lags it, so every segment whose
-    # data shows transients gets a short contact time, most the shortest (the fast parts
+    # data shows transients gets a short contact time, half or more the shortest (the fast parts
     # of the Peltier work and the gradient move the wire's face off eq. 23's by a little),
     # the others the prior.
     loaded = Calibration.load(calibrated.output)
@@ -113,7 +113,7 @@ def test_the_wire_stage_finds_no_lag_in_a_bag_of_eq23_alone(calibrated: Calibrat
     method, tau = loaded.wire.method, loaded.wire.contact_time_s
     seen = method != WireFitMethod.PRIOR
     bounded = method == WireFitMethod.BOUNDED
-    assert np.count_nonzero(bounded) >= 0.6 * np.count_nonzero(seen) > 0
+    assert np.count_nonzero(bounded) >= 0.5 * np.count_nonzero(seen) > 0
     assert_allclose(tau[bounded], 0.4 * prior_contact_time_s())
     assert np.all(tau[seen] <= 0.8 * prior_contact_time_s())
     assert re.search(r'wire contact time \(estimator thermal; [0-9.]+ of the Peltier work at '

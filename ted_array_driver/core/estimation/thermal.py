@@ -84,8 +84,9 @@ class FastPeltier:
 
     ``share * e_ss * (Q - Q_lp) + gradient_share * b_ss * (V_S - V_lp)``, Q_lp and V_lp being
     Q and V_S through eq. 23's pole ``a1`` (one high-pass of the sum: the same pole). Gaps
-    follow eq. 23: a NaN input is the last finite one (eq. 23 passes its held V_S); the
-    first finite one starts the low-pass, and so does the first after the face was unknown
+    follow eq. 23: a NaN sum is the last finite one (a NaN Q or V_S holds both; eq. 23
+    holds V_S through a NaN Q too, and passes its held V_S); the first finite one starts the
+    low-pass, and so does the first after the face was unknown
     (eq. 23 restarts from eq. 5 there), so that a start is no step.
     """
 

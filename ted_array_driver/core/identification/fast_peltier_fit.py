@@ -26,7 +26,8 @@ docs/physical_parameters.md). So
    wire fitted at one share pulls the next toward it, by a ratio of ~0.25 on the sim's
    plants); from the second refit on, the share refitted at is the fixed point of the
    secant through the last two rounds (share fitted at -> share found) when that ratio is
-   in (0, 1), which saves a refit or two; a last move below the tolerance is taken with the
+   within SECANT_RATIOS, moved at most LOCAL_HALF_WIDTH past the share found and not on
+   the last refit, which saves a refit or two; a last move below the tolerance is taken with the
    wire kept, and after the last refit the share it was fitted at is kept.
 
 The upper bound is the prior, the even slab's: heavier faces only lower the share. Before
@@ -66,6 +67,8 @@ SHARE_GRID_POINTS = 7
 #: The local passes: LOCAL_POINTS shares within LOCAL_HALF_WIDTH of the best (in the bounds).
 LOCAL_POINTS = 5
 LOCAL_HALF_WIDTH = 0.02
+#: The refits' contraction (share found per share fitted at) within which the secant steps.
+SECANT_RATIOS = (0.05, 0.8)
 #: A share that moves less than this share of itself (or than SHARE_TOLERANCE_MIN) ends the
 #: rounds.
 SHARE_TOLERANCE = 0.01
@@ -198,11 +201,15 @@ def fit_wire_and_share(face_c: npt.ArrayLike, fast_c: npt.ArrayLike,
         if rounds == SHARE_ROUNDS:
             break
         following = found
-        if last is not None:        # two rounds: the secant's fixed point of share -> found
+        if last is not None and rounds < SHARE_ROUNDS - 1:
+            # The secant's fixed point of share -> found, where the two rounds show a clear
+            # contraction, moved at most LOCAL_HALF_WIDTH past the share found (a ratio
+            # near 1 from two tiny moves would throw it far) and not on the last refit.
             ratio = (found - last[1]) / (share - last[0])
-            if 0.0 < ratio < 1.0:
-                following = min(max((found - ratio * share) / (1.0 - ratio), 0.0),
-                                FAST_PELTIER_SHARE)
+            if SECANT_RATIOS[0] < ratio < SECANT_RATIOS[1]:
+                leap = (found - ratio * share) / (1.0 - ratio) - found
+                following = min(max(found + max(-LOCAL_HALF_WIDTH, min(LOCAL_HALF_WIDTH, leap)),
+                                    0.0), FAST_PELTIER_SHARE)
         last = (share, found)
         share = guess = following
         fit = fit_wire(face + share * fast, ref, use, prior, rate_hz, start=fit, quality=False)

@@ -315,8 +315,6 @@ def fit_wire(face_c: npt.ArrayLike, reference_c: npt.ArrayLike, usable: npt.Arra
         log_tau = np.where(edge, log_tau, np.clip(refined, coarse[0], coarse[-1]))
         heat_c, cool_c = _fit_shifts(_shifted(prior, log_tau, zero, zero), heat_c, cool_c,
                                      face, ref, use, rate_hz)
-    if start is not None:           # a refit may carry a contact time onto a bound
-        edge = edge | (log_tau <= coarse[0]) | (log_tau >= coarse[-1])
     method = np.full((axes, segs), WireFitMethod.FITTED, dtype=np.uint8)
     method[edge] = WireFitMethod.BOUNDED
     fast_samples = fast.sum(axis=0)
