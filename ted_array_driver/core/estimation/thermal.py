@@ -23,7 +23,7 @@ on the three plants of ``bench_estimators``); over their goal runs it took the R
 calibration's fitted contact times from 25.4 to 27.5 ms (medians), the data sheet's
 26.5. It is the prior and the upper bound of the share ``calibrate`` fits per array
 (:mod:`ted_array_driver.core.identification.fast_peltier_fit`): a module whose ceramic
-plates hold most of its heat passes less (~0.05).
+plates hold most of its heat passes less (0.046; 0 beside the gradient's part, below).
 
 The gradient gets a fast part the same way: FAST_GRADIENT_SHARE of eq. 5's b_ss V_S,
 high-passed through the same pole (one high-pass of the sum). V_S reads the gradient across
